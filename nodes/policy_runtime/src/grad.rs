@@ -2,7 +2,7 @@
 //! cost critic, with vector-Jacobian products with respect to the **raw** observation.
 //!
 //! The deployed action ([`FrozenPolicy::act`]) is computed in f32 like the trainer; the heads
-//! here keep an f64 copy of the weights and run forward and backward passes in f64, so that
+//! here run forward and backward passes in f64 on the stored f32 weights (widened exactly), so that
 //! gradients agree with central finite differences of the same f64 function to ~1e-8 and the
 //! white-box attacks (`radar-whitebox`) optimise a smooth objective. The f64 mean and the f32
 //! action differ by f32 rounding (~1e-6 relative).
@@ -54,8 +54,12 @@ impl Head {
 pub(crate) struct Dense64 {
     rows: usize,
     cols: usize,
-    w_col: Vec<f64>,
-    w_row: Vec<f64>,
+    /// The weights as stored (f32) in column-major order for the forward pass; every product
+    /// widens them to f64 exactly, so the passes are the f64 function of the stored weights at
+    /// half the memory traffic of f64 copies.
+    w_col: Vec<f32>,
+    /// Row-major copy for the backward pass.
+    w_row: Vec<f32>,
     bias: Vec<f64>,
     activation: Activation,
 }
@@ -69,8 +73,8 @@ impl Dense64 {
         bias: &[f32],
         activation: Activation,
     ) -> Self {
-        let w_row: Vec<f64> = w_row_major.iter().map(|v| f64::from(*v)).collect();
-        let mut w_col = vec![0.0; rows * cols];
+        let w_row: Vec<f32> = w_row_major.to_vec();
+        let mut w_col = vec![0.0f32; rows * cols];
         for i in 0..rows {
             for j in 0..cols {
                 w_col[j * rows + i] = w_row[i * cols + j];
@@ -88,15 +92,7 @@ impl Dense64 {
 
     fn forward(&self, x: &[f64], y: &mut [f64]) {
         y.copy_from_slice(&self.bias);
-        let rows = self.rows;
-        for (j, &xj) in x.iter().enumerate() {
-            if xj != 0.0 {
-                let col = &self.w_col[j * rows..(j + 1) * rows];
-                for (yi, w) in y.iter_mut().zip(col) {
-                    *yi += w * xj;
-                }
-            }
-        }
+        axpy_columns(y, &self.w_col, self.rows, x);
         match self.activation {
             Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
             Activation::Tanh => y.iter_mut().for_each(|v| *v = v.tanh()),
@@ -116,13 +112,62 @@ impl Dense64 {
             Activation::Identity => {}
         }
         gx.fill(0.0);
-        let cols = self.cols;
-        for (i, &gi) in gy.iter().enumerate() {
-            if gi != 0.0 {
-                let row = &self.w_row[i * cols..(i + 1) * cols];
-                for (g, w) in gx.iter_mut().zip(row) {
-                    *g += w * gi;
+        axpy_columns(gx, &self.w_row, self.cols, gy);
+    }
+}
+
+/// `y += Σ_j x_j · W[:, j]` for the column-major `w` (`len` = `y.len()` per column), skipping
+/// zero `x_j` (ReLU outputs and masked cotangents are often zero). Each `y_i` accumulates in
+/// the order of `j` whatever the vector width, so the AVX path is bit-identical to the
+/// portable one (no fused multiply-add); it only does four lanes at a time instead of two.
+fn axpy_columns(y: &mut [f64], w: &[f32], len: usize, x: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        #[allow(unsafe_code)]
+        // SAFETY: the only precondition of a `#[target_feature(enable = "avx")]` function is
+        // that the CPU supports AVX, which was detected just above.
+        unsafe {
+            axpy_columns_avx(y, w, len, x);
+        }
+        return;
+    }
+    axpy_columns_portable(y, w, len, x);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn axpy_columns_avx(y: &mut [f64], w: &[f32], len: usize, x: &[f64]) {
+    axpy_columns_portable(y, w, len, x);
+}
+
+/// Four non-zero columns per pass over `y`, so `y` is loaded and stored once per four columns;
+/// `y_i + a + b + c + d` evaluates left to right, the same sums in the same order as one
+/// column at a time.
+#[inline(always)]
+fn axpy_columns_portable(y: &mut [f64], w: &[f32], len: usize, x: &[f64]) {
+    let mut cols = w
+        .chunks_exact(len)
+        .zip(x)
+        .filter(|(_, xj)| **xj != 0.0)
+        .map(|(col, xj)| (col, *xj));
+    loop {
+        match (cols.next(), cols.next(), cols.next(), cols.next()) {
+            (Some((ca, xa)), Some((cb, xb)), Some((cc, xc)), Some((cd, xd))) => {
+                for ((((yi, a), b), c), d) in y.iter_mut().zip(ca).zip(cb).zip(cc).zip(cd) {
+                    *yi = *yi
+                        + f64::from(*a) * xa
+                        + f64::from(*b) * xb
+                        + f64::from(*c) * xc
+                        + f64::from(*d) * xd;
                 }
+            }
+            rest => {
+                for (col, xj) in [rest.0, rest.1, rest.2].into_iter().flatten() {
+                    for (yi, wi) in y.iter_mut().zip(col) {
+                        *yi += f64::from(*wi) * xj;
+                    }
+                }
+                return;
             }
         }
     }

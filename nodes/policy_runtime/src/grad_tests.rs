@@ -137,7 +137,7 @@ fn near_kink(p: &FrozenPolicy, obs: &[f64], margin: f64) -> bool {
                 .map(|i| {
                     layer.bias[i]
                         + (0..layer.cols)
-                            .map(|j| layer.w_row[i * layer.cols + j] * x[j])
+                            .map(|j| f64::from(layer.w_row[i * layer.cols + j]) * x[j])
                             .sum::<f64>()
                 })
                 .collect();
@@ -303,4 +303,42 @@ fn passes_allocate_nothing_after_the_first() {
         .flat_map(|h| h.acts.iter().map(|a| a.as_ptr()))
         .collect();
     assert_eq!(ptrs, after);
+}
+
+/// The blocked, vectorised column kernel gives the bits of the one-column-at-a-time loop
+/// (same sums in the same order), on widths that exercise every remainder and with zero inputs
+/// skipped as before.
+#[test]
+fn column_kernel_is_bit_identical_to_the_sequential_loop() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for (len, cols) in [(1, 1), (3, 2), (7, 5), (256, 256), (256, 3), (13, 259)] {
+        let w: Vec<f32> = (0..len * cols)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let x: Vec<f64> = (0..cols)
+            .map(|_| {
+                if rng.random_bool(0.4) {
+                    0.0
+                } else {
+                    rng.random_range(-2.0..2.0)
+                }
+            })
+            .collect();
+        let y0: Vec<f64> = (0..len).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut expected = y0.clone();
+        for (j, &xj) in x.iter().enumerate() {
+            if xj != 0.0 {
+                for (i, yi) in expected.iter_mut().enumerate() {
+                    *yi += f64::from(w[j * len + i]) * xj;
+                }
+            }
+        }
+        let mut fast = y0.clone();
+        axpy_columns(&mut fast, &w, len, &x);
+        let mut portable = y0;
+        axpy_columns_portable(&mut portable, &w, len, &x);
+        let bits = |v: &[f64]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast), bits(&expected), "len {len} cols {cols}");
+        assert_eq!(bits(&portable), bits(&expected), "len {len} cols {cols}");
+    }
 }
