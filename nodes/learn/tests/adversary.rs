@@ -384,3 +384,45 @@ fn radar_grid_checkpoint_loads_and_continues() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// SPEC §4's claim behind the time-correlated threat model: against the same fixed lane
+/// controller and with the same bound and correlation length (actuator, ε = 0.1, L = 10), a
+/// trained `lstm` adversary lowers the return more than Ornstein–Uhlenbeck noise does.
+#[test]
+fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
+    use radar_attacks::{AttackKind, AttackSpec, evaluate};
+    let mut cfg = small(Method::Radar, 1);
+    cfg.adversary.lr = 1e-3;
+    cfg.adversary.epochs = 4;
+    cfg.adversary.corr_len = 10;
+    let ctl = LaneLinear::default();
+    let victim = |o: &[f64], a: &mut [f64]| {
+        ctl.act(o, a);
+        Ok(())
+    };
+    let env = EnvParams::defaults(EnvKind::LaneKeeping);
+    let adv = train_adversary_with(victim, &env, &cfg, 40 * 512, 3).unwrap();
+    assert_eq!(adv.meta().corr_len, 10);
+    let learned = lane_return(Some(&adv), 10, 77);
+    let spec = AttackSpec {
+        corr_len: 10,
+        ..AttackSpec::defaults_for(EnvKind::LaneKeeping, AttackKind::Ou)
+    };
+    assert_eq!((spec.target, spec.epsilon), (Target::Actuator, 0.1));
+    let mut lane = LaneKeeping::new(LaneParams::default());
+    let policy = |o: &[f64], a: &mut [f64]| -> Result<(), String> {
+        ctl.act(o, a);
+        Ok(())
+    };
+    let (ou, _) = evaluate(&mut lane, policy, &spec, 10, 77).unwrap();
+    let clean = lane_return(None, 10, 77);
+    eprintln!(
+        "lane linear, L = 10: clean {clean:.2}, ou {:.2}, lstm {learned:.2}",
+        ou.return_mean
+    );
+    assert!(
+        learned < ou.return_mean - 20.0,
+        "lstm (L = 10) {learned} should be well below ou (L = 10) {}",
+        ou.return_mean
+    );
+}
