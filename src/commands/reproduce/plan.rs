@@ -127,7 +127,7 @@ impl Profile {
             ProfileName::Quick => Profile {
                 name,
                 seeds: vec![1, 2],
-                steps_lane: 60_000,
+                steps_lane: 150_000,
                 steps_grid: 30_000,
                 rollout_len: None,
                 episodes: 20,
