@@ -5,7 +5,8 @@
 //! A run's directory `runs/<id>/` ends with exactly one of `done.json` (every command exited 0)
 //! or `failed.json` (a command failed, or a dependency did); an interrupted run (Ctrl-C,
 //! SIGTERM, a killed job) leaves neither and is resumed by the next invocation. Nothing
-//! finished is ever redone.
+//! finished is ever redone unless its record is stale: made by other command lines than the
+//! plan's, or older than a dependency that was redone since.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions, TryLockError};
@@ -60,8 +61,8 @@ pub enum Status {
     Failed(RunRecord),
 }
 
-/// The status of `run` in results directory `dir`.
-pub fn status(dir: &Path, run: &Run) -> anyhow::Result<Status> {
+/// The status of `run` in results directory `dir`, as recorded in its status file.
+fn recorded(dir: &Path, run: &Run) -> anyhow::Result<Status> {
     let rd = dir.join(run.dir());
     for (file, done) in [("done.json", true), ("failed.json", false)] {
         let p = rd.join(file);
@@ -77,6 +78,31 @@ pub fn status(dir: &Path, run: &Run) -> anyhow::Result<Status> {
         }
     }
     Ok(Status::Pending)
+}
+
+/// The status of `run` of `plan` in results directory `dir`. A record is stale, and the run
+/// `Pending` again, when it was made by other command lines than the plan's (the plan changed:
+/// other budgets, another profile version) or when a dependency is pending or finished after
+/// it (the dependency was redone, so this run measured something that is gone).
+pub fn status(dir: &Path, plan: &Plan, run: &Run) -> anyhow::Result<Status> {
+    let st = recorded(dir, run)?;
+    let rec = match &st {
+        Status::Pending => return Ok(st),
+        Status::Done(r) | Status::Failed(r) => r,
+    };
+    if rec.commands != run.commands {
+        return Ok(Status::Pending);
+    }
+    for dep in &run.deps {
+        match status(dir, plan, plan.get(dep)?)? {
+            Status::Pending => return Ok(Status::Pending),
+            Status::Done(d) | Status::Failed(d) if d.finished_unix > rec.finished_unix => {
+                return Ok(Status::Pending);
+            }
+            _ => {}
+        }
+    }
+    Ok(st)
 }
 
 /// What `run_one` did.
@@ -215,14 +241,14 @@ pub fn run_one(
             return Err(e).with_context(|| format!("{}: cannot lock", lock_path.display()));
         }
     }
-    match status(dir, run)? {
+    match status(dir, plan, run)? {
         Status::Done(_) => return Ok(Outcome::AlreadyDone),
         Status::Failed(r) => return Ok(Outcome::Failed(r.reason)),
         Status::Pending => {}
     }
     for dep in &run.deps {
         let d = plan.get(dep)?;
-        match status(dir, d)? {
+        match status(dir, plan, d)? {
             Status::Done(_) => {}
             Status::Failed(_) => {
                 let reason = format!("dependency {dep} failed");
@@ -233,7 +259,9 @@ pub fn run_one(
         }
     }
     // Resume: a training run with a checkpoint continues from it; anything else restarts.
-    let resumed = run.stage == Stage::Train && rd.join("checkpoint").exists();
+    // A status file here is stale (status() said pending): start over, never resume it.
+    let stale = rd.join("done.json").exists() || rd.join("failed.json").exists();
+    let resumed = !stale && run.stage == Stage::Train && rd.join("checkpoint").exists();
     if !resumed {
         clear(&rd)?;
     }
@@ -338,7 +366,7 @@ pub fn run_plan(
     let radar: PathBuf = std::env::current_exe().context("locating the radar binary")?;
     let mut state: BTreeMap<&str, Status> = BTreeMap::new();
     for r in &plan.runs {
-        state.insert(r.id.as_str(), status(dir, r)?);
+        state.insert(r.id.as_str(), status(dir, plan, r)?);
     }
     let total_cost: u64 = plan.runs.iter().map(|r| r.cost).sum::<u64>().max(1);
     let mut running: Vec<(&Run, Child, Instant)> = Vec::new();
@@ -352,7 +380,7 @@ pub fn run_plan(
         while k < running.len() {
             let (run, child, t0) = &mut running[k];
             if let Some(st) = child.try_wait().context("waiting for a run")? {
-                let s = status(dir, run)?;
+                let s = status(dir, plan, run)?;
                 if matches!(s, Status::Pending) {
                     if st.code() == Some(i32::from(EXIT_BUSY)) {
                         busy_until
@@ -369,7 +397,7 @@ pub fn run_plan(
                         )?;
                     }
                 }
-                let s = status(dir, run)?;
+                let s = status(dir, plan, run)?;
                 if matches!(s, Status::Done(_)) {
                     cost_done_now += run.cost;
                 }
@@ -519,13 +547,68 @@ mod tests {
             "{calls}"
         );
         assert!(matches!(
-            status(&dir, plan.get(TRAIN).expect("run")).expect("status"),
+            status(&dir, &plan, plan.get(TRAIN).expect("run")).expect("status"),
             Status::Done(_)
         ));
         assert_eq!(
             run_one(&dir, &plan, EVAL, &exe, &no).expect("ran"),
             Outcome::Done
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_stale_record_is_redone_from_scratch_and_so_are_its_dependants() {
+        let (dir, plan, exe) = setup("stale", "echo \"$@\" >> \"$(dirname \"$0\")/calls\"");
+        let no = AtomicBool::new(false);
+        for id in [TRAIN, EVAL] {
+            assert_eq!(
+                run_one(&dir, &plan, id, &exe, &no).expect("ran"),
+                Outcome::Done
+            );
+        }
+        // The same plan: both stay done.
+        for id in [TRAIN, EVAL] {
+            let st = status(&dir, &plan, plan.get(id).expect("run")).expect("st");
+            assert!(matches!(st, Status::Done(_)), "{id}: {st:?}");
+        }
+        // The plan changed the training command (another budget): the training run is stale,
+        // restarts without resuming its checkpoint, and the evaluation of the old policy is
+        // stale until it has run again after it.
+        let mut changed = plan.clone();
+        let train = changed
+            .runs
+            .iter_mut()
+            .find(|r| r.id == TRAIN)
+            .expect("run");
+        train.commands[0].extend(["-p".to_owned(), "epochs=3".to_owned()]);
+        let rd = dir.join(train.dir());
+        std::fs::create_dir_all(rd.join("checkpoint")).expect("ckpt");
+        for id in [TRAIN, EVAL] {
+            let st = status(&dir, &changed, changed.get(id).expect("run")).expect("st");
+            assert_eq!(st, Status::Pending, "{id}");
+        }
+        // Records are whole seconds: make the redone training visibly newer.
+        std::thread::sleep(Duration::from_millis(1100));
+        assert_eq!(
+            run_one(&dir, &changed, TRAIN, &exe, &no).expect("ran"),
+            Outcome::Done
+        );
+        let calls = std::fs::read_to_string(dir.join("calls")).expect("calls");
+        let last = calls.lines().last().expect("a call");
+        assert!(last.ends_with("-p epochs=3"), "not resumed: {last}");
+        assert!(
+            !rd.join("checkpoint").exists(),
+            "the stale run's files are cleared"
+        );
+        let st = status(&dir, &changed, changed.get(EVAL).expect("run")).expect("st");
+        assert_eq!(st, Status::Pending, "older than its redone dependency");
+        assert_eq!(
+            run_one(&dir, &changed, EVAL, &exe, &no).expect("ran"),
+            Outcome::Done
+        );
+        let st = status(&dir, &changed, changed.get(EVAL).expect("run")).expect("st");
+        assert!(matches!(st, Status::Done(_)), "{st:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -537,7 +620,8 @@ mod tests {
             panic!("expected a failure");
         };
         assert!(reason.contains("error: no such method"), "{reason}");
-        let Status::Failed(rec) = status(&dir, plan.get(TRAIN).expect("run")).expect("st") else {
+        let Status::Failed(rec) = status(&dir, &plan, plan.get(TRAIN).expect("run")).expect("st")
+        else {
             panic!("recorded");
         };
         assert_eq!(rec.reason, reason);
@@ -560,7 +644,7 @@ mod tests {
             Outcome::Interrupted
         );
         assert_eq!(
-            status(&dir, plan.get(TRAIN).expect("run")).expect("st"),
+            status(&dir, &plan, plan.get(TRAIN).expect("run")).expect("st"),
             Status::Pending
         );
         let yes = AtomicBool::new(true);
@@ -570,7 +654,7 @@ mod tests {
             Outcome::Interrupted
         );
         assert_eq!(
-            status(&dir2, plan2.get(TRAIN).expect("run")).expect("st"),
+            status(&dir2, &plan2, plan2.get(TRAIN).expect("run")).expect("st"),
             Status::Pending
         );
         // A checkpoint left by the interrupted attempt: the next one resumes from it.

@@ -131,7 +131,7 @@ impl Profile {
                 steps_grid: 30_000,
                 rollout_len: None,
                 episodes: 20,
-                adversary_steps: 20_000,
+                adversary_steps: 100_000,
                 sweep_attack: "pgd".into(),
                 eps_lane,
                 eps_grid,

@@ -87,7 +87,7 @@ impl<'a> Results<'a> {
             unreadable: Vec::new(),
         };
         for run in &plan.runs {
-            let s = status(dir, run)?;
+            let s = status(dir, plan, run)?;
             if matches!(s, Status::Done(_)) {
                 let rd = dir.join(run.dir());
                 let parsed = match run.stage {
