@@ -140,18 +140,35 @@ pub fn load_plan(dir: &Path) -> anyhow::Result<Plan> {
 }
 
 /// Writes `DIR/plan.json` and `DIR/ids-train.txt` / `DIR/ids-eval.txt` (one id per line, for
-/// job arrays). An existing plan must be the same plan: a results directory holds one.
+/// job arrays). A results directory holds one profile: an existing plan of another profile is
+/// refused. A changed plan of the same profile (a newer version of its budgets) replaces the
+/// old one; its runs whose command lines changed are then stale and redone (see [`status`]).
 pub fn write_plan(dir: &Path, plan: &Plan) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let p = dir.join("plan.json");
     if p.exists() {
         let old = load_plan(dir)?;
-        if old != *plan {
+        if old.profile.name != plan.profile.name {
             bail!(
-                "{}: holds the plan of another profile or version (profile {}); use a new --out \
+                "{}: holds the plan of another profile (profile {}, not {}); use a new --out \
                  directory or delete it",
                 p.display(),
-                old.profile.name
+                old.profile.name,
+                plan.profile.name
+            );
+        }
+        if old != *plan {
+            let changed = plan
+                .runs
+                .iter()
+                .filter(|r| old.get(&r.id).map_or(true, |o| o.commands != r.commands))
+                .count();
+            eprintln!(
+                "[reproduce] the {} profile changed since {} was written: {changed} of {} runs \
+                 have new command lines and will be redone",
+                plan.profile.name,
+                p.display(),
+                plan.runs.len()
             );
         }
     }
@@ -694,11 +711,15 @@ mod tests {
     }
 
     #[test]
-    fn another_profile_in_the_same_directory_is_refused() {
-        let (dir, _, _) = setup("other", "exit 0");
+    fn another_profile_in_the_same_directory_is_refused_a_newer_version_replaces_it() {
+        let (dir, plan, _) = setup("other", "exit 0");
         let quick = build(&super::super::plan::Profile::builtin(ProfileName::Quick));
         let e = write_plan(&dir, &quick).expect_err("refused").to_string();
         assert!(e.contains("another profile"), "{e}");
+        let mut newer = plan.clone();
+        newer.profile.episodes += 1;
+        write_plan(&dir, &newer).expect("same profile, newer budgets");
+        assert_eq!(load_plan(&dir).expect("plan"), newer);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
