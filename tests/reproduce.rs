@@ -62,14 +62,23 @@ fn plan_run_one_resume_and_report() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("runs").join(EVAL).join("eval.json").exists());
 
-    // A pre-seeded failure (another machine's run-one) is reported, not dropped.
+    // A pre-seeded failure (another machine's run-one of the same plan) is reported, not
+    // dropped.
     let failed_id = "train/voltage_control/ppo/s1";
+    let plan: serde_json::Value = serde_json::from_str(&read(&dir.join("plan.json"))).unwrap();
+    let commands = plan["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"] == failed_id)
+        .unwrap()["commands"]
+        .to_string();
     let frun = dir.join("runs").join(failed_id);
     std::fs::create_dir_all(&frun).unwrap();
     std::fs::write(
         frun.join("failed.json"),
         format!(
-            r#"{{"id": "{failed_id}", "status": "failed", "reason": "`radar train` exited with exit status: 1: error: seeded failure", "commands": [], "commit": "abc", "wall_s": 1.0, "finished_unix": 0, "resumed": false}}"#
+            r#"{{"id": "{failed_id}", "status": "failed", "reason": "`radar train` exited with exit status: 1: error: seeded failure", "commands": {commands}, "commit": "abc", "wall_s": 1.0, "finished_unix": 0, "resumed": false}}"#
         ),
     )
     .unwrap();
