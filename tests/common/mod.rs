@@ -90,21 +90,11 @@ pub fn train_tiny_policy(name: &str, seed: &str) -> PathBuf {
 /// Builds the five node binaries next to the `radar` binary (for `radar launch`); returns
 /// their directory.
 pub fn build_node_binaries() -> String {
+    // The whole workspace, all targets: the selection (and so the features) the test build
+    // used, so only the node executables themselves are built; `-p` selections resolve other
+    // features and rebuild most dependencies.
     let built = Command::new(env!("CARGO"))
-        .args([
-            "build",
-            "--quiet",
-            "-p",
-            "radar-sim-node",
-            "-p",
-            "radar-sensor-attack-node",
-            "-p",
-            "radar-actuator-attack-node",
-            "-p",
-            "radar-policy-node",
-            "-p",
-            "radar-safety-monitor-node",
-        ])
+        .args(["build", "--quiet", "--workspace", "--all-targets"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();

@@ -22,6 +22,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import cargo_artifacts  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[2]
 WAIT_S = 20.0
 
@@ -63,30 +65,11 @@ def wait_for(what: str, check, timeout: float = WAIT_S, interval: float = 0.05, 
 
 @pytest.fixture(scope="session")
 def echo_binary() -> Path:
-    """Builds the echo_node example with cargo and returns the built file."""
-    cmd = [
-        "cargo",
-        "build",
-        "-p",
-        "radar-node-runtime",
-        "--example",
-        "echo_node",
-        "--message-format=json-render-diagnostics",
-    ]
-    proc = subprocess.run(
-        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=1800
-    )
-    if proc.returncode != 0:
-        pytest.fail(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
-    for line in proc.stdout.splitlines():
-        try:
-            msg = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if msg.get("reason") == "compiler-artifact" and msg.get("target", {}).get("name") == "echo_node":
-            if msg.get("executable"):
-                return Path(msg["executable"])
-    pytest.fail("cargo built no echo_node executable")
+    """The echo_node example (built with the workspace, see cargo_artifacts)."""
+    try:
+        return cargo_artifacts.executable("echo_node")
+    except RuntimeError as e:
+        pytest.fail(str(e))
 
 
 class NodeProcess:

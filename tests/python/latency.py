@@ -21,20 +21,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import radar_idl as msg  # noqa: E402
+import cargo_artifacts  # noqa: E402
 from conftest import ROOT, NodeProcess, Peer, take_raw  # noqa: E402
 
 
 def build(release: bool) -> Path:
-    cmd = ["cargo", "build", "-p", "radar-node-runtime", "--example", "echo_node",
-           "--message-format=json-render-diagnostics"]
-    if release:
-        cmd.append("--release")
-    out = subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.PIPE, text=True).stdout
-    for line in out.splitlines():
-        m = json.loads(line)
-        if m.get("reason") == "compiler-artifact" and m.get("target", {}).get("name") == "echo_node":
-            return Path(m["executable"])
-    raise SystemExit("no echo_node built")
+    return cargo_artifacts.executable("echo_node", release)
 
 
 def main() -> None:

@@ -1,18 +1,18 @@
 """Bags written by radar-bags open in independent readers, and the reverse.
 
 * The sample bag (every radar_msgs registry type, split into several files) is written by
-  `cargo run -p radar-bags --example write_sample_bag`, then read with rosbags'
+  the radar-bags example `write_sample_bag`, then read with rosbags'
   `AnyReader` (types registered from the MCAP schemas, empty typestore), rosbags' rosbag2
   `Reader` (metadata.yaml version 8) and `mcap_ros2.reader.read_ros2_messages`; every
   message is decoded and compared field by field, with the per-topic counts.
 * Bags written by rosbags' `Writer` (MCAP storage, metadata version 8 and 9, chunks plain
-  or zstd) are read by `cargo run -p radar-bags --example read_bag`, and every message's
+  or zstd) are read by the radar-bags example `read_bag`, and every message's
   bytes and decoded fields are compared with what rosbags serialized.
 * A bag whose last file is cut short is refused by rosbags, repaired by `read_bag
   --recover` (radar_bags::recover), then read by rosbags.
 
-Self-contained: no conftest; cargo builds the examples once per session (CARGO_TARGET_DIR
-is honoured). Run with `.venv/bin/python -m pytest tests/python`.
+Self-contained apart from `cargo_artifacts`, which builds the examples once per session with
+the workspace (CARGO_TARGET_DIR is honoured). Run with `.venv/bin/python -m pytest tests/python`.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import cargo_artifacts
+
 ROOT = Path(__file__).resolve().parents[2]
 MSG_DIR = ROOT / "msgs" / "radar_msgs" / "msg"
 
@@ -34,38 +36,35 @@ MSG_DIR = ROOT / "msgs" / "radar_msgs" / "msg"
 # --- running the Rust side ---------------------------------------------------------------
 
 
-def _cargo(*args: str, stdin: str | None = None) -> str:
-    """Runs `cargo ARGS` in the repository; fails the test with cargo's stderr."""
-    cmd = ["cargo", *args]
+def _run(exe: Path, *args: str) -> str:
+    """Runs a built example; fails the test with its stderr."""
+    cmd = [str(exe), *args]
     try:
-        done = subprocess.run(
-            cmd, cwd=ROOT, capture_output=True, text=True, input=stdin, timeout=1800, check=False
-        )
-    except FileNotFoundError:
-        pytest.fail("cargo is not on PATH: the bag interop tests need the Rust toolchain")
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800, check=False)
     except subprocess.TimeoutExpired:
         pytest.fail(f"timed out: {' '.join(cmd)}")
     if done.returncode != 0:
-        pytest.fail(
-            f"`{' '.join(cmd)}` failed with status {done.returncode}:\n{done.stderr[-6000:]}"
-        )
+        pytest.fail(f"`{' '.join(cmd)}` failed with status {done.returncode}:\n{done.stderr[-6000:]}")
     return done.stdout
 
 
 @pytest.fixture(scope="session")
-def bags_examples() -> None:
-    """Builds radar-bags' examples once (later `cargo run`s only check freshness)."""
-    _cargo("build", "--quiet", "-p", "radar-bags", "--examples")
+def bags_examples() -> dict[str, Path]:
+    """radar-bags' examples, built with the workspace (see cargo_artifacts)."""
+    try:
+        return {n: cargo_artifacts.executable(n) for n in ("write_sample_bag", "read_bag")}
+    except RuntimeError as e:
+        pytest.fail(str(e))
 
 
 def write_sample_bag(bags_examples, bag: Path, *args: str) -> list[dict]:
-    out = _cargo("run", "--quiet", "-p", "radar-bags", "--example", "write_sample_bag", "--", str(bag), *args)
+    out = _run(bags_examples["write_sample_bag"], str(bag), *args)
     return [json.loads(line) for line in out.splitlines() if line.strip()]
 
 
 def read_bag(bags_examples, bag: Path, mode: str | None = None) -> list[dict]:
     args = [mode, str(bag)] if mode else [str(bag)]
-    out = _cargo("run", "--quiet", "-p", "radar-bags", "--example", "read_bag", "--", *args)
+    out = _run(bags_examples["read_bag"], *args)
     return [json.loads(line) for line in out.splitlines() if line.strip()]
 
 

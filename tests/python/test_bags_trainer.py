@@ -8,7 +8,7 @@ evaluation) on the live graph's topics: per-topic counts agree with the steps, e
 (episode, step) once, sim-time stamps, /clock monotonic, and the evaluation episode's return
 is summary.json's.
 
-Self-contained: no conftest; cargo builds the `radar` binary once.
+Self-contained apart from `cargo_artifacts`, which builds the `radar` binary with the workspace.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ from pathlib import Path
 
 import pytest
 
+import cargo_artifacts
+
 ROOT = Path(__file__).resolve().parents[2]
-TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
 HORIZON = 200  # lane keeping's episode length
 UPDATES = 3
 STEP_TOPICS = [
@@ -44,11 +45,10 @@ def _run(cmd: list[str]) -> str:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    _run(["cargo", "build", "--quiet", "--bin", "radar"])
     base = tmp_path_factory.mktemp("train")
     out, bag = base / "run", base / "bag"
     _run([
-        str(TARGET / "debug" / "radar"), "train", "--env", "lane_keeping",
+        str(cargo_artifacts.executable("radar")), "train", "--env", "lane_keeping",
         "--method", "ppo_lag", "--steps", "6144", "--seed", "3", "-p", "hidden=[32, 32]",
         "-p", "epochs=1", "-p", "eval_episodes=1", "--quiet", "--out", str(out),
         "--record", str(bag), "--record-every", "1",

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+import cargo_artifacts
 import radar_idl as msg
 from conftest import ROOT, NodeProcess, take_raw, wait_for
 
@@ -34,25 +35,11 @@ NODES = [
 
 @pytest.fixture(scope="session")
 def node_binaries() -> dict[str, Path]:
-    """Builds the five node binaries with cargo; returns name → executable."""
-    cmd = ["cargo", "build", "--message-format=json-render-diagnostics"]
-    for _, pkg, _ in NODES:
-        cmd += ["-p", pkg]
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=1800)
-    if proc.returncode != 0:
-        pytest.fail(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
-    found: dict[str, Path] = {}
-    for line in proc.stdout.splitlines():
-        try:
-            m = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if m.get("reason") == "compiler-artifact" and m.get("executable"):
-            found[m["target"]["name"]] = Path(m["executable"])
-    missing = [b for _, _, b in NODES if b not in found]
-    if missing:
-        pytest.fail(f"cargo built no {missing}")
-    return found
+    """The five node binaries (built with the workspace, see cargo_artifacts): name → executable."""
+    try:
+        return {b: cargo_artifacts.executable(b) for _, _, b in NODES}
+    except RuntimeError as e:
+        pytest.fail(str(e))
 
 
 def write_policy(d: Path) -> Path:

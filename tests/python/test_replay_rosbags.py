@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import cargo_artifacts
+
 import radar_idl as msg
 from conftest import ROOT, NodeProcess, take_raw, wait_for
 
@@ -33,24 +35,11 @@ BIAS = 0.125
 
 @pytest.fixture(scope="session")
 def binaries() -> dict[str, Path]:
-    """Builds `radar` and `radar-policy` with cargo; returns name → executable."""
-    cmd = ["cargo", "build", "-p", "radar", "-p", "radar-policy-node", "--bins",
-           "--message-format=json-render-diagnostics"]
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=1800)
-    if proc.returncode != 0:
-        pytest.fail(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
-    found: dict[str, Path] = {}
-    for line in proc.stdout.splitlines():
-        try:
-            m = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if m.get("reason") == "compiler-artifact" and m.get("executable"):
-            found[m["target"]["name"]] = Path(m["executable"])
-    missing = [b for b in ("radar", "radar-policy") if b not in found]
-    if missing:
-        pytest.fail(f"cargo built no {missing}")
-    return found
+    """`radar` and `radar-policy` (built with the workspace, see cargo_artifacts)."""
+    try:
+        return {b: cargo_artifacts.executable(b) for b in ("radar", "radar-policy")}
+    except RuntimeError as e:
+        pytest.fail(str(e))
 
 
 def write_policy(d: Path) -> Path:

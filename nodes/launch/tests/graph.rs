@@ -29,19 +29,13 @@ fn bin_dir() -> PathBuf {
                 .expect("target/<profile>")
                 .to_path_buf();
             let release = dir.file_name().is_some_and(|n| n == "release");
+            // The whole workspace, all targets: the selection (and so the features) of the test
+            // build, so only the node executables are built (`-p` selections resolve other
+            // features and rebuild most dependencies).
             let mut cmd = std::process::Command::new(env!("CARGO"));
-            cmd.args(["build", "-q"]);
+            cmd.args(["build", "-q", "--workspace", "--all-targets"]);
             if release {
                 cmd.arg("--release");
-            }
-            for p in [
-                "radar-sim-node",
-                "radar-sensor-attack-node",
-                "radar-actuator-attack-node",
-                "radar-policy-node",
-                "radar-safety-monitor-node",
-            ] {
-                cmd.args(["-p", p]);
             }
             let st = cmd.status().expect("cargo runs");
             assert!(st.success(), "building the node binaries failed");
