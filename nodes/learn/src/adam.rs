@@ -18,6 +18,10 @@ pub struct Adam {
     flat: Tensor,
     m: Tensor,
     v: Tensor,
+    /// Scratch: the flat gradient, then the update.
+    grad: Tensor,
+    /// Scratch: g², then the denominator.
+    tmp: Tensor,
     t: i64,
     lr: f64,
     beta1: f64,
@@ -48,6 +52,8 @@ impl Adam {
         Ok(Adam {
             m: Tensor::f_zeros([total], opts)?,
             v: Tensor::f_zeros([total], opts)?,
+            grad: Tensor::f_zeros([total], opts)?,
+            tmp: Tensor::f_zeros([total], opts)?,
             vars,
             flat,
             t: 0,
@@ -67,6 +73,11 @@ impl Adam {
 
     /// One step after `backward()`: clips the global gradient norm to `max_norm` and updates the
     /// variables. Returns the norm before clipping.
+    ///
+    /// Every intermediate lives in two preallocated buffers of the flat size (`grad`, `tmp`):
+    /// the same kernels in the same order as the out-of-place formulas (so the same bits), but
+    /// no fresh half-megabyte tensors per step, whose page faults and unmaps were ~15 % of a PPO
+    /// update.
     pub fn step(&mut self, max_norm: f64) -> Result<f64, LearnError> {
         tch::no_grad(|| {
             let mut parts = Vec::with_capacity(self.vars.len());
@@ -78,7 +89,8 @@ impl Adam {
                     Tensor::f_zeros([v.numel() as i64], (Kind::Float, tch::Device::Cpu))?
                 });
             }
-            let mut g = Tensor::f_cat(&parts, 0)?;
+            let g = &mut self.grad;
+            let _ = Tensor::f_cat_out(g, &parts, 0)?;
             let norm = g.f_norm()?.f_double_value(&[])?;
             if norm > max_norm {
                 let _ = g.f_mul_scalar_(max_norm / (norm + 1e-6))?;
@@ -86,15 +98,21 @@ impl Adam {
             self.t += 1;
             let bc1 = 1.0 - self.beta1.powi(self.t as i32);
             let bc2 = 1.0 - self.beta2.powi(self.t as i32);
-            let _ = self.m.f_lerp_(&g, 1.0 - self.beta1)?;
-            let _ = self.v.f_lerp_(&g.f_square()?, 1.0 - self.beta2)?;
-            let denom = self
-                .v
-                .f_sqrt()?
-                .f_div_scalar(bc2.sqrt())?
-                .f_add_scalar(self.eps)?;
-            let update = self.m.f_div(&denom)?.f_mul_scalar(self.lr / bc1)?;
-            let _ = self.flat.f_sub_(&update)?;
+            let _ = self.m.f_lerp_(g, 1.0 - self.beta1)?;
+            // v ← lerp(v, g², 1 − β2)
+            let tmp = &mut self.tmp;
+            let _ = tmp.f_copy_(g)?;
+            let _ = tmp.f_square_()?;
+            let _ = self.v.f_lerp_(tmp, 1.0 - self.beta2)?;
+            // denom = √v / √bc2 + ε (in tmp)
+            let _ = tmp.f_copy_(&self.v)?;
+            let _ = tmp.f_sqrt_()?;
+            let _ = tmp.f_div_scalar_(bc2.sqrt())?;
+            let _ = tmp.f_add_scalar_(self.eps)?;
+            // update = m / denom · lr / bc1 (in grad, no longer needed)
+            let _ = self.m.f_div_out(g, tmp)?;
+            let _ = g.f_mul_scalar_(self.lr / bc1)?;
+            let _ = self.flat.f_sub_(g)?;
             Ok(norm)
         })
     }
@@ -134,5 +152,70 @@ impl Adam {
         })?;
         self.t = find("adam.t")?.f_int64_value(&[])?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "test: a failed unwrap is a failed test")]
+    use super::*;
+
+    /// The out-of-place formulas of Kingma & Ba with PyTorch's norm clip, step by step.
+    fn reference_step(
+        w: &Tensor,
+        g: &Tensor,
+        m: &mut Tensor,
+        v: &mut Tensor,
+        t: i32,
+        lr: f64,
+        max_norm: f64,
+    ) -> Tensor {
+        let mut g = g.copy();
+        let norm = g.norm().double_value(&[]);
+        if norm > max_norm {
+            let _ = g.f_mul_scalar_(max_norm / (norm + 1e-6)).unwrap();
+        }
+        let (bc1, bc2) = (1.0 - 0.9f64.powi(t), 1.0 - 0.999f64.powi(t));
+        let _ = m.lerp_(&g, 0.1);
+        let _ = v.lerp_(&g.square(), 1.0 - 0.999);
+        let denom = v
+            .sqrt()
+            .f_div_scalar(bc2.sqrt())
+            .unwrap()
+            .f_add_scalar(1e-8)
+            .unwrap();
+        w - m.f_div(&denom).unwrap().f_mul_scalar(lr / bc1).unwrap()
+    }
+
+    #[test]
+    fn the_in_place_step_gives_the_bits_of_the_out_of_place_formulas() {
+        tch::manual_seed(5);
+        let w0 = Tensor::randn([3000], (Kind::Float, tch::Device::Cpu));
+        let var = w0.copy().set_requires_grad(true);
+        let mut adam = Adam::new(vec![("w".into(), var.shallow_clone())], 3e-4).unwrap();
+        let (mut w, mut m, mut v) = (w0.copy(), w0.zeros_like(), w0.zeros_like());
+        for t in 1..=5 {
+            let g = Tensor::randn([3000], (Kind::Float, tch::Device::Cpu)) * (t as f64);
+            adam.zero_grad();
+            let loss = (&var * &g).sum(Kind::Float);
+            loss.backward();
+            adam.step(0.5).unwrap();
+            w = tch::no_grad(|| reference_step(&w, &g, &mut m, &mut v, t, 3e-4, 0.5));
+            let got: Vec<f32> = Vec::try_from(&var.detach()).unwrap();
+            let want: Vec<f32> = Vec::try_from(&w).unwrap();
+            let diff = got
+                .iter()
+                .zip(&want)
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count();
+            assert_eq!(
+                diff,
+                0,
+                "step {t}: {diff} of 3000 entries differ: {:?} vs {:?} (w0 {:?})",
+                &got[..3],
+                &want[..3],
+                Vec::<f32>::try_from(&w0.narrow(0, 0, 3)).unwrap()
+            );
+        }
     }
 }
