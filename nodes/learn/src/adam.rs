@@ -101,12 +101,10 @@ impl Adam {
             let _ = self.m.f_lerp_(g, 1.0 - self.beta1)?;
             // v ← lerp(v, g², 1 − β2)
             let tmp = &mut self.tmp;
-            let _ = tmp.f_copy_(g)?;
-            let _ = tmp.f_square_()?;
+            let _ = g.f_square_out(tmp)?;
             let _ = self.v.f_lerp_(tmp, 1.0 - self.beta2)?;
             // denom = √v / √bc2 + ε (in tmp)
-            let _ = tmp.f_copy_(&self.v)?;
-            let _ = tmp.f_sqrt_()?;
+            let _ = self.v.f_sqrt_out(tmp)?;
             let _ = tmp.f_div_scalar_(bc2.sqrt())?;
             let _ = tmp.f_add_scalar_(self.eps)?;
             // update = m / denom · lr / bc1 (in grad, no longer needed)

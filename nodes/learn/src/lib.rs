@@ -89,9 +89,9 @@ pub use train::{EnvParams, Trainer, UpdateStats};
 /// the environment variable `RADAR_TORCH_THREADS` (a positive integer; anything else is
 /// ignored with a warning). Call it once at start-up of trainers and tests.
 ///
-/// `RADAR_TORCH_THREADS=2` roughly halves PPO's update time on a 2-core machine (measured: PPO
-/// 2 350 → 4 490 env steps/s, RADAR 1 960 → 2 170 on lane keeping); a run stays reproducible
-/// for the same thread count, but not across counts.
+/// `RADAR_TORCH_THREADS=2` speeds RADAR up on a 2-core machine (measured, release: RADAR
+/// 1 980 → 2 480 env steps/s on lane keeping, PPO about unchanged at ≈ 3 850); a run stays
+/// reproducible for the same thread count, but not across counts.
 ///
 /// Why: RL networks are small (2×256), so libtorch's intra-op thread pool costs more in
 /// synchronisation than it gains, and it competes with environment stepping for the few cores
