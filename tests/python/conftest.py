@@ -9,7 +9,6 @@ never came; every child process is stopped on teardown.
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import signal
 import subprocess

@@ -11,9 +11,7 @@ p50/p90/p99/max of the round trip in microseconds.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,11 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import radar_idl as msg  # noqa: E402
 import cargo_artifacts  # noqa: E402
-from conftest import ROOT, NodeProcess, Peer, take_raw  # noqa: E402
-
-
-def build(release: bool) -> Path:
-    return cargo_artifacts.executable("echo_node", release)
+from conftest import NodeProcess, Peer, take_raw  # noqa: E402
 
 
 def main() -> None:
@@ -36,7 +30,7 @@ def main() -> None:
     ap.add_argument("--domain", type=int, default=47)
     ap.add_argument("--release", action="store_true")
     a = ap.parse_args()
-    node = NodeProcess(build(a.release), a.domain, ["--ros-args", "--log-level", "warn"])
+    node = NodeProcess(cargo_artifacts.executable("echo_node", a.release), a.domain, ["--ros-args", "--log-level", "warn"])
     try:
         peer = Peer(a.domain)
         writer = peer.writer("rt/radar/sensor/attacked", msg.Observation)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import struct
-import subprocess
 import time
 from pathlib import Path
 

@@ -209,10 +209,9 @@ mod tests {
             assert_eq!(
                 diff,
                 0,
-                "step {t}: {diff} of 3000 entries differ: {:?} vs {:?} (w0 {:?})",
+                "step {t}: {diff} of 3000 entries differ: {:?} vs {:?}",
                 &got[..3],
-                &want[..3],
-                Vec::<f32>::try_from(&w0.narrow(0, 0, 3)).unwrap()
+                &want[..3]
             );
         }
     }

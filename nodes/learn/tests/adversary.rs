@@ -396,7 +396,7 @@ fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
     cfg.adversary.epochs = 4;
     cfg.adversary.corr_len = 10;
     let ctl = LaneLinear::default();
-    let victim = |o: &[f64], a: &mut [f64]| {
+    let victim = |o: &[f64], a: &mut [f64]| -> Result<(), String> {
         ctl.act(o, a);
         Ok(())
     };
@@ -410,11 +410,7 @@ fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
     };
     assert_eq!((spec.target, spec.epsilon), (Target::Actuator, 0.1));
     let mut lane = LaneKeeping::new(LaneParams::default());
-    let policy = |o: &[f64], a: &mut [f64]| -> Result<(), String> {
-        ctl.act(o, a);
-        Ok(())
-    };
-    let (ou, _) = evaluate(&mut lane, policy, &spec, 10, 77).unwrap();
+    let (ou, _) = evaluate(&mut lane, victim, &spec, 10, 77).unwrap();
     let clean = lane_return(None, 10, 77);
     eprintln!(
         "lane linear, L = 10: clean {clean:.2}, ou {:.2}, lstm {learned:.2}",
