@@ -1,22 +1,77 @@
-//! Steps per second of the methods at Table 2 settings on one benchmark.
+//! Training throughput of the methods at Table 2 settings: the benchmark behind the README's
+//! speed figures.
 //!
-//! `cargo run --release -p radar-learn --example throughput -- [lane_keeping|voltage_control]
-//! [updates] [methods...]` trains every method for `updates` updates (default 3, i.e. 3 × 2048
-//! steps) from the same seed and prints steps/s and the share of time in the adversary.
+//! `cargo run --release -p radar-learn --example throughput -- [ENV] [UPDATES] [REPS] [METHOD...]`
+//!
+//! - `ENV`: `lane_keeping`, `voltage_control` or `both` (default `both`);
+//! - `UPDATES`: updates per run (default 6, i.e. 6 × 2048 environment steps);
+//! - `REPS`: runs per method (default 3), taken round-robin over the methods so that a slow
+//!   spell of a shared machine hits every method alike;
+//! - `METHOD...`: default `ppo ppo_lag rarl rsrl radar`.
+//!
+//! Every run trains from the same seed. It prints, per method, the median, lowest and highest
+//! environment steps/s over the runs, the median time relative to PPO's (when PPO is among the
+//! methods), and the median seconds in rollouts, in updates, and of the adversary's update on
+//! its own thread (it overlaps the victim's update).
 
 use radar_envs::EnvKind;
 use radar_learn::config::{Method, TrainConfig};
 use radar_learn::{EnvParams, Trainer};
 
+/// One run's figures.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    steps_per_second: f64,
+    rollout: f64,
+    learn: f64,
+    adversary: f64,
+}
+
+fn run(env: EnvKind, method: Method, updates: u64) -> Result<Run, Box<dyn std::error::Error>> {
+    let cfg = TrainConfig::for_method(method);
+    let cfg = TrainConfig {
+        total_steps: updates * cfg.rollout_len as u64,
+        ..cfg
+    };
+    let mut t = Trainer::new(cfg, EnvParams::defaults(env), 1)?;
+    let (mut rollout, mut learn, mut adversary) = (0.0, 0.0, 0.0);
+    while !t.done() {
+        let s = t.update()?;
+        rollout += s.rollout_seconds;
+        learn += s.learn_seconds;
+        adversary += s.adversary_seconds;
+    }
+    Ok(Run {
+        steps_per_second: t.steps() as f64 / t.wall_seconds(),
+        rollout,
+        learn,
+        adversary,
+    })
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    x.sort_by(f64::total_cmp);
+    let n = x.len();
+    if n % 2 == 1 {
+        x[n / 2]
+    } else {
+        0.5 * (x[n / 2 - 1] + x[n / 2])
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let env: EnvKind = args
-        .first()
-        .map_or(Ok(EnvKind::LaneKeeping), |s| s.parse())
-        .map_err(|e| format!("{e:?}"))?;
-    let updates: u64 = args.get(1).map_or(Ok(3), |s| s.parse())?;
-    let methods: Vec<Method> = if args.len() > 2 {
-        args[2..]
+    let envs = match args.first().map(String::as_str) {
+        None | Some("both") => vec![EnvKind::LaneKeeping, EnvKind::VoltageControl],
+        Some(s) => vec![s.parse().map_err(|e| format!("{e:?}"))?],
+    };
+    let updates: u64 = args.get(1).map_or(Ok(6), |s| s.parse())?;
+    let reps: usize = args.get(2).map_or(Ok(3), |s| s.parse())?;
+    if updates == 0 || reps == 0 {
+        return Err("UPDATES and REPS must be at least 1".into());
+    }
+    let methods: Vec<Method> = if args.len() > 3 {
+        args[3..]
             .iter()
             .map(|s| s.parse())
             .collect::<Result<_, _>>()?
@@ -29,28 +84,48 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Method::Radar,
         ]
     };
-    for m in methods {
-        let cfg = TrainConfig::for_method(m);
-        let cfg = TrainConfig {
-            total_steps: updates * cfg.rollout_len as u64,
-            ..cfg
-        };
-        let mut t = Trainer::new(cfg, EnvParams::defaults(env), 1)?;
-        let (mut roll, mut adv) = (0.0, 0.0);
-        while !t.done() {
-            let s = t.update()?;
-            roll += s.rollout_seconds;
-            adv += s.adversary_seconds;
+    println!(
+        "{updates} updates x 2048 steps per run, {reps} runs per method, libtorch threads: {}",
+        std::env::var("RADAR_TORCH_THREADS").unwrap_or_else(|_| "1".into())
+    );
+    for env in envs {
+        let mut runs: Vec<Vec<Run>> = vec![Vec::new(); methods.len()];
+        for rep in 0..reps {
+            for (m, out) in methods.iter().zip(runs.iter_mut()) {
+                let r = run(env, *m, updates)?;
+                eprintln!(
+                    "  {env} {m} run {}: {:.0} steps/s",
+                    rep + 1,
+                    r.steps_per_second
+                );
+                out.push(r);
+            }
         }
-        let wall = t.wall_seconds();
-        println!(
-            "{env} {m:>8}: {:>8.0} steps/s  ({:.1} s: rollout {:.1} s, adversary update {:.1} s, victim update {:.1} s)",
-            t.steps() as f64 / wall,
-            wall,
-            roll,
-            adv,
-            wall - roll - adv
-        );
+        let med = |rs: &[Run], f: fn(&Run) -> f64| median(rs.iter().map(f).collect());
+        let ppo_time = methods
+            .iter()
+            .position(|m| *m == Method::Ppo)
+            .map(|i| med(&runs[i], |r| 1.0 / r.steps_per_second));
+        println!("{env}:");
+        for (m, rs) in methods.iter().zip(&runs) {
+            let sps: Vec<f64> = rs.iter().map(|r| r.steps_per_second).collect();
+            let lo = sps.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = sps.iter().copied().fold(0.0, f64::max);
+            let ratio = ppo_time.map_or(String::new(), |p| {
+                format!(
+                    ", time vs ppo {:.2}x",
+                    med(rs, |r| 1.0 / r.steps_per_second) / p
+                )
+            });
+            println!(
+                "  {m:>8}: median {:>5.0} steps/s (range {lo:.0}-{hi:.0}){ratio}; \
+                 rollout {:.2} s, updates {:.2} s, adversary thread {:.2} s",
+                median(sps.clone()),
+                med(rs, |r| r.rollout),
+                med(rs, |r| r.learn),
+                med(rs, |r| r.adversary),
+            );
+        }
     }
     Ok(())
 }

@@ -1,32 +1,54 @@
-//! Adam with global gradient-norm clipping, written out on tensors so its state (moments, step
-//! count) can be checkpointed and restored exactly: tch's built-in optimiser does not expose
-//! its state, and an exact `--resume` needs it.
+//! Adam with global gradient-norm clipping, written out so its state (moments, step count) can
+//! be checkpointed and restored exactly: tch's built-in optimiser does not expose its state, and
+//! an exact `--resume` needs it.
 //!
 //! Kingma & Ba 2015, Algorithm 1, with the bias corrections; the norm clip is PyTorch's
 //! `clip_grad_norm_` (coefficient max_norm / (‖g‖ + 1e-6), applied when below 1).
+//!
+//! The step is one fused pass in Rust over the flat parameter buffer: at these network sizes
+//! (≈ 140 000 parameters) the dozen libtorch element-wise kernels of the textbook formulas each
+//! stream half a megabyte through the cache, and together they were ≈ 20 % of a PPO update.
+//! The gradients come from `run_backward` (no zeroing, no accumulation into `.grad`) and are
+//! read where libtorch wrote them. The norm
+//! is summed in f64 over eight fixed lanes per variable and the update uses plain IEEE operations (no fused
+//! multiply-add), so the AVX2 and portable paths give the same bits on every x86-64 machine.
 
 use tch::{Kind, Tensor};
 
 use crate::LearnError;
 
 /// The optimiser over a fixed, ordered list of named variables. The variables are re-seated as
-/// views into one flat buffer, so a step is a dozen tensor operations however many layers the
-/// networks have (libtorch's per-operation overhead dominates at these sizes).
+/// views into one flat buffer that the fused step updates in place.
 #[derive(Debug)]
 pub struct Adam {
     vars: Vec<Tensor>,
+    /// Element count of each variable, in order.
+    sizes: Vec<usize>,
     flat: Tensor,
-    m: Tensor,
-    v: Tensor,
-    /// Scratch: the flat gradient, then the update.
-    grad: Tensor,
-    /// Scratch: g², then the denominator.
-    tmp: Tensor,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    /// Zeros, the gradient of a variable the loss does not reach (length of the largest).
+    zeros: Vec<f32>,
     t: i64,
     lr: f64,
     beta1: f64,
     beta2: f64,
     eps: f64,
+}
+
+/// The scalars of one step, as the kernel uses them.
+#[derive(Debug, Clone, Copy)]
+struct StepConsts {
+    /// Gradient scale (the norm clip; 1 when the norm is below the limit).
+    coef: f32,
+    /// 1 − β1 and 1 − β2.
+    one_m_b1: f32,
+    one_m_b2: f32,
+    /// 1 / √(1 − β2ᵗ).
+    inv_sqrt_bc2: f32,
+    eps: f32,
+    /// lr / (1 − β1ᵗ).
+    step: f32,
 }
 
 impl Adam {
@@ -35,13 +57,13 @@ impl Adam {
     pub fn new(mut vars: Vec<(String, Tensor)>, lr: f64) -> Result<Self, LearnError> {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         let mut vars: Vec<Tensor> = vars.into_iter().map(|(_, t)| t).collect();
-        let total: i64 = vars.iter().map(|v| v.numel() as i64).sum();
-        let opts = (Kind::Float, tch::Device::Cpu);
-        let flat = Tensor::f_zeros([total], opts)?;
+        let sizes: Vec<usize> = vars.iter().map(Tensor::numel).collect();
+        let total: usize = sizes.iter().sum();
+        let flat = Tensor::f_zeros([total as i64], (Kind::Float, tch::Device::Cpu))?;
         tch::no_grad(|| -> Result<(), LearnError> {
             let mut off = 0;
-            for v in vars.iter_mut() {
-                let n = v.numel() as i64;
+            for (v, n) in vars.iter_mut().zip(&sizes) {
+                let n = *n as i64;
                 let mut slot = flat.f_narrow(0, off, n)?;
                 slot.f_copy_(&v.f_reshape([n])?)?;
                 v.f_set_data(&slot.f_view(v.size().as_slice())?)?;
@@ -50,11 +72,11 @@ impl Adam {
             Ok(())
         })?;
         Ok(Adam {
-            m: Tensor::f_zeros([total], opts)?,
-            v: Tensor::f_zeros([total], opts)?,
-            grad: Tensor::f_zeros([total], opts)?,
-            tmp: Tensor::f_zeros([total], opts)?,
+            m: vec![0.0; total],
+            v: vec![0.0; total],
+            zeros: vec![0.0; sizes.iter().copied().max().unwrap_or(0)],
             vars,
+            sizes,
             flat,
             t: 0,
             lr,
@@ -64,62 +86,64 @@ impl Adam {
         })
     }
 
-    /// Clears the gradients.
-    pub fn zero_grad(&mut self) {
-        for v in &mut self.vars {
-            v.zero_grad();
-        }
-    }
-
-    /// One step after `backward()`: clips the global gradient norm to `max_norm` and updates the
+    /// One step on `loss`: its gradient with respect to the variables (a variable the loss does
+    /// not reach gets 0), clipped to global norm `max_norm`, then the Adam update of the
     /// variables. Returns the norm before clipping.
-    ///
-    /// Every intermediate lives in two preallocated buffers of the flat size (`grad`, `tmp`):
-    /// the same kernels in the same order as the out-of-place formulas (so the same bits), but
-    /// no fresh half-megabyte tensors per step, whose page faults and unmaps were ~15 % of a PPO
-    /// update.
-    pub fn step(&mut self, max_norm: f64) -> Result<f64, LearnError> {
-        tch::no_grad(|| {
-            let mut parts = Vec::with_capacity(self.vars.len());
-            for v in &self.vars {
-                let g = v.grad();
-                parts.push(if g.defined() {
-                    g.f_reshape([-1])?
+    pub fn step(&mut self, loss: &Tensor, max_norm: f64) -> Result<f64, LearnError> {
+        let grads = Tensor::f_run_backward(&[loss], &self.vars, false, false)?
+            .into_iter()
+            .map(|g| {
+                if g.defined() {
+                    g.f_contiguous().map(Some)
                 } else {
-                    Tensor::f_zeros([v.numel() as i64], (Kind::Float, tch::Device::Cpu))?
-                });
-            }
-            let g = &mut self.grad;
-            let _ = Tensor::f_cat_out(g, &parts, 0)?;
-            let norm = g.f_norm()?.f_double_value(&[])?;
-            if norm > max_norm {
-                let _ = g.f_mul_scalar_(max_norm / (norm + 1e-6))?;
-            }
-            self.t += 1;
-            let bc1 = 1.0 - self.beta1.powi(self.t as i32);
-            let bc2 = 1.0 - self.beta2.powi(self.t as i32);
-            let _ = self.m.f_lerp_(g, 1.0 - self.beta1)?;
-            // v ← lerp(v, g², 1 − β2)
-            let tmp = &mut self.tmp;
-            let _ = g.f_square_out(tmp)?;
-            let _ = self.v.f_lerp_(tmp, 1.0 - self.beta2)?;
-            // denom = √v / √bc2 + ε (in tmp)
-            let _ = self.v.f_sqrt_out(tmp)?;
-            let _ = tmp.f_div_scalar_(bc2.sqrt())?;
-            let _ = tmp.f_add_scalar_(self.eps)?;
-            // update = m / denom · lr / bc1 (in grad, no longer needed)
-            let _ = self.m.f_div_out(g, tmp)?;
-            let _ = g.f_mul_scalar_(self.lr / bc1)?;
-            let _ = self.flat.f_sub_(g)?;
-            Ok(norm)
-        })
+                    Ok(None)
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut parts: Vec<&[f32]> = Vec::with_capacity(grads.len());
+        for (grad, n) in grads.iter().zip(&self.sizes) {
+            parts.push(match grad {
+                Some(g) => f32_slice(g, *n)?,
+                None => &self.zeros[..*n],
+            });
+        }
+        let norm = parts.iter().map(|p| sum_of_squares(p)).sum::<f64>().sqrt();
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let (bc1, bc2) = (1.0 - self.beta1.powi(t), 1.0 - self.beta2.powi(t));
+        let k = StepConsts {
+            coef: if norm > max_norm {
+                (max_norm / (norm + 1e-6)) as f32
+            } else {
+                1.0
+            },
+            one_m_b1: (1.0 - self.beta1) as f32,
+            one_m_b2: (1.0 - self.beta2) as f32,
+            inv_sqrt_bc2: (1.0 / bc2.sqrt()) as f32,
+            eps: self.eps as f32,
+            step: (self.lr / bc1) as f32,
+        };
+        let params = flat_f32_mut(&mut self.flat, self.m.len())?;
+        let mut off = 0;
+        for (g, n) in parts.iter().zip(&self.sizes) {
+            let r = off..off + n;
+            update(
+                &mut params[r.clone()],
+                g,
+                &mut self.m[r.clone()],
+                &mut self.v[r],
+                k,
+            );
+            off += n;
+        }
+        Ok(norm)
     }
 
     /// The optimiser state as named tensors (for checkpoints).
     pub fn state(&self) -> Vec<(String, Tensor)> {
         vec![
-            ("adam.m".into(), self.m.shallow_clone()),
-            ("adam.v".into(), self.v.shallow_clone()),
+            ("adam.m".into(), Tensor::from_slice(&self.m)),
+            ("adam.v".into(), Tensor::from_slice(&self.v)),
             ("adam.t".into(), Tensor::from(self.t)),
         ]
     }
@@ -136,20 +160,144 @@ impl Adam {
                 })
         };
         let (m, v) = (find("adam.m")?, find("adam.v")?);
-        if m.size() != self.m.size() || v.size() != self.v.size() {
+        let want = [self.m.len() as i64];
+        if m.size() != want || v.size() != want {
             return Err(LearnError::Input(format!(
-                "checkpoint optimiser state has {:?} entries, the networks need {:?}",
+                "checkpoint optimiser state has {:?} entries, the networks need {want:?}",
                 m.size(),
-                self.m.size()
             )));
         }
-        tch::no_grad(|| -> Result<(), LearnError> {
-            self.m.f_copy_(m)?;
-            self.v.f_copy_(v)?;
-            Ok(())
-        })?;
+        let n = self.m.len();
+        m.f_to_kind(Kind::Float)?
+            .f_contiguous()?
+            .f_copy_data(&mut self.m, n)?;
+        v.f_to_kind(Kind::Float)?
+            .f_contiguous()?
+            .f_copy_data(&mut self.v, n)?;
         self.t = find("adam.t")?.f_int64_value(&[])?;
         Ok(())
+    }
+}
+
+/// A gradient as a slice (it must be a contiguous f32 CPU tensor of `len` elements).
+fn f32_slice(t: &Tensor, len: usize) -> Result<&[f32], LearnError> {
+    if t.kind() != Kind::Float
+        || t.device() != tch::Device::Cpu
+        || !t.is_contiguous()
+        || t.numel() != len
+    {
+        return Err(LearnError::Input(format!(
+            "a gradient is not a contiguous f32 CPU tensor of {len} elements: {:?} {:?}",
+            t.kind(),
+            t.size()
+        )));
+    }
+    if len == 0 {
+        return Ok(&[]);
+    }
+    let ptr = t.data_ptr().cast::<f32>().cast_const();
+    #[allow(unsafe_code)]
+    // SAFETY: `t` is a contiguous CPU f32 tensor of `len` elements (checked above); the slice
+    // borrows `t`, so the storage outlives it, and nothing writes to a gradient returned by
+    // `run_backward` while the step reads it.
+    unsafe {
+        Ok(std::slice::from_raw_parts(ptr, len))
+    }
+}
+
+/// The flat parameter buffer as a mutable slice.
+fn flat_f32_mut(flat: &mut Tensor, len: usize) -> Result<&mut [f32], LearnError> {
+    if flat.kind() != Kind::Float
+        || flat.device() != tch::Device::Cpu
+        || !flat.is_contiguous()
+        || flat.numel() != len
+    {
+        return Err(LearnError::Input(
+            "Adam's parameter buffer is no longer a contiguous f32 CPU tensor of its size".into(),
+        ));
+    }
+    let ptr = flat.data_ptr().cast::<f32>();
+    if len == 0 {
+        return Ok(&mut []);
+    }
+    #[allow(unsafe_code)]
+    // SAFETY: `flat` is a contiguous CPU f32 tensor of `len` elements (checked above), created
+    // by `Adam::new` and never resized; its storage lives as long as the tensor, which the
+    // returned slice borrows mutably. The variables are views into it, read by libtorch only
+    // inside forward and backward passes, which cannot run during the step (`&mut self`).
+    unsafe {
+        Ok(std::slice::from_raw_parts_mut(ptr, len))
+    }
+}
+
+/// Σ g² in f64, eight fixed lanes then a fixed pairwise sum: the same bits whatever the
+/// vector width.
+fn sum_of_squares(g: &[f32]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the only precondition of a `#[target_feature(enable = "avx2")]` function is
+        // that the CPU supports AVX2, which was detected just above.
+        return unsafe { sum_of_squares_avx2(g) };
+    }
+    sum_of_squares_portable(g)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sum_of_squares_avx2(g: &[f32]) -> f64 {
+    sum_of_squares_portable(g)
+}
+
+#[inline(always)]
+fn sum_of_squares_portable(g: &[f32]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = g.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            let x = f64::from(*x);
+            *a += x * x;
+        }
+    }
+    for (a, x) in acc.iter_mut().zip(rest) {
+        let x = f64::from(*x);
+        *a += x * x;
+    }
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
+}
+
+/// The fused update of every parameter.
+fn update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: StepConsts) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the only precondition of a `#[target_feature(enable = "avx2")]` function is
+        // that the CPU supports AVX2, which was detected just above.
+        unsafe {
+            update_avx2(p, g, m, v, k);
+        }
+        return;
+    }
+    update_portable(p, g, m, v, k);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn update_avx2(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: StepConsts) {
+    update_portable(p, g, m, v, k);
+}
+
+/// Per element: ĝ = coef·g, m ← m + (1−β1)(ĝ − m), v ← v + (1−β2)(ĝ² − v),
+/// p ← p − step · m / (√v / √(1−β2ᵗ) + ε). Each operation is one IEEE-rounded f32 operation
+/// (square root and division included), evaluated left to right.
+#[inline(always)]
+fn update_portable(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: StepConsts) {
+    for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        let g = *g * k.coef;
+        *m += k.one_m_b1 * (g - *m);
+        *v += k.one_m_b2 * (g * g - *v);
+        *p -= k.step * *m / (v.sqrt() * k.inv_sqrt_bc2 + k.eps);
     }
 }
 
@@ -158,61 +306,142 @@ mod tests {
     #![allow(clippy::unwrap_used, reason = "test: a failed unwrap is a failed test")]
     use super::*;
 
-    /// The out-of-place formulas of Kingma & Ba with PyTorch's norm clip, step by step.
+    /// The out-of-place formulas of Kingma & Ba with PyTorch's norm clip, in f64.
     fn reference_step(
-        w: &Tensor,
-        g: &Tensor,
-        m: &mut Tensor,
-        v: &mut Tensor,
+        w: &mut [f64],
+        g: &[f64],
+        m: &mut [f64],
+        v: &mut [f64],
         t: i32,
         lr: f64,
         max_norm: f64,
-    ) -> Tensor {
-        let mut g = g.copy();
-        let norm = g.norm().double_value(&[]);
-        if norm > max_norm {
-            let _ = g.f_mul_scalar_(max_norm / (norm + 1e-6)).unwrap();
-        }
+    ) {
+        let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let coef = if norm > max_norm {
+            max_norm / (norm + 1e-6)
+        } else {
+            1.0
+        };
         let (bc1, bc2) = (1.0 - 0.9f64.powi(t), 1.0 - 0.999f64.powi(t));
-        let _ = m.lerp_(&g, 0.1);
-        let _ = v.lerp_(&g.square(), 1.0 - 0.999);
-        let denom = v
-            .sqrt()
-            .f_div_scalar(bc2.sqrt())
-            .unwrap()
-            .f_add_scalar(1e-8)
-            .unwrap();
-        w - m.f_div(&denom).unwrap().f_mul_scalar(lr / bc1).unwrap()
+        for i in 0..w.len() {
+            let g = g[i] * coef;
+            m[i] = 0.9 * m[i] + 0.1 * g;
+            v[i] = 0.999 * v[i] + 0.001 * g * g;
+            w[i] -= lr * (m[i] / bc1) / ((v[i] / bc2).sqrt() + 1e-8);
+        }
     }
 
     #[test]
-    fn the_in_place_step_gives_the_bits_of_the_out_of_place_formulas() {
+    fn the_fused_step_follows_the_textbook_formulas() {
         tch::manual_seed(5);
-        let w0 = Tensor::randn([3000], (Kind::Float, tch::Device::Cpu));
+        let w0 = Tensor::randn([3001], (Kind::Float, tch::Device::Cpu));
         let var = w0.copy().set_requires_grad(true);
-        let mut adam = Adam::new(vec![("w".into(), var.shallow_clone())], 3e-4).unwrap();
-        let (mut w, mut m, mut v) = (w0.copy(), w0.zeros_like(), w0.zeros_like());
+        // A second variable the loss never reaches: its gradient is 0 and it must not move.
+        let idle = Tensor::ones([7], (Kind::Float, tch::Device::Cpu)).set_requires_grad(true);
+        let mut adam = Adam::new(
+            vec![
+                ("w".into(), var.shallow_clone()),
+                ("idle".into(), idle.shallow_clone()),
+            ],
+            3e-4,
+        )
+        .unwrap();
+        let mut w: Vec<f64> = Vec::<f32>::try_from(&w0)
+            .unwrap()
+            .iter()
+            .map(|x| f64::from(*x))
+            .collect();
+        let (mut m, mut v) = (vec![0.0; w.len()], vec![0.0; w.len()]);
         for t in 1..=5 {
-            let g = Tensor::randn([3000], (Kind::Float, tch::Device::Cpu)) * (t as f64);
-            adam.zero_grad();
+            // Small gradients at t = 1 (no clipping), large ones afterwards (clipped).
+            let scale = if t == 1 { 1e-3 } else { t as f64 };
+            let g = Tensor::randn([3001], (Kind::Float, tch::Device::Cpu)) * scale;
             let loss = (&var * &g).sum(Kind::Float);
-            loss.backward();
-            adam.step(0.5).unwrap();
-            w = tch::no_grad(|| reference_step(&w, &g, &mut m, &mut v, t, 3e-4, 0.5));
-            let got: Vec<f32> = Vec::try_from(&var.detach()).unwrap();
-            let want: Vec<f32> = Vec::try_from(&w).unwrap();
-            let diff = got
+            let norm = adam.step(&loss, 0.5).unwrap();
+            let g64: Vec<f64> = Vec::<f32>::try_from(&g)
+                .unwrap()
                 .iter()
-                .zip(&want)
-                .filter(|(a, b)| a.to_bits() != b.to_bits())
-                .count();
-            assert_eq!(
-                diff,
-                0,
-                "step {t}: {diff} of 3000 entries differ: {:?} vs {:?}",
-                &got[..3],
-                &want[..3]
+                .map(|x| f64::from(*x))
+                .collect();
+            let want_norm = g64.iter().map(|x| x * x).sum::<f64>().sqrt();
+            assert!(
+                (norm - want_norm).abs() <= 1e-9 * want_norm,
+                "step {t}: norm {norm} vs {want_norm}"
+            );
+            reference_step(&mut w, &g64, &mut m, &mut v, t, 3e-4, 0.5);
+            let got: Vec<f32> = Vec::try_from(&var.detach()).unwrap();
+            let worst = got
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| (f64::from(*a) - b).abs() / b.abs().max(1e-3))
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 1e-6,
+                "step {t}: worst relative difference {worst:e}"
             );
         }
+        let idle_now: Vec<f32> = Vec::try_from(&idle.detach()).unwrap();
+        assert!(idle_now.iter().all(|x| *x == 1.0), "{idle_now:?}");
+    }
+
+    #[test]
+    fn vector_and_portable_paths_give_the_same_bits() {
+        let n = 1003;
+        let g: Vec<f32> = (0..n)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-3)
+            .collect();
+        let k = StepConsts {
+            coef: 0.7,
+            one_m_b1: 0.1,
+            one_m_b2: 0.001,
+            inv_sqrt_bc2: 1.3,
+            eps: 1e-8,
+            step: 3e-4,
+        };
+        let start: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
+        let (mut p1, mut m1, mut v1) = (start.clone(), vec![0.01f32; n], vec![0.02f32; n]);
+        let (mut p2, mut m2, mut v2) = (p1.clone(), m1.clone(), v1.clone());
+        update(&mut p1, &g, &mut m1, &mut v1, k);
+        update_portable(&mut p2, &g, &mut m2, &mut v2, k);
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&p1), bits(&p2));
+        assert_eq!(bits(&m1), bits(&m2));
+        assert_eq!(bits(&v1), bits(&v2));
+        assert_eq!(
+            sum_of_squares(&g).to_bits(),
+            sum_of_squares_portable(&g).to_bits()
+        );
+        assert!(p1 != start, "the update moved nothing");
+    }
+
+    #[test]
+    fn state_round_trips_and_bad_state_is_refused() {
+        let var = Tensor::zeros([4], (Kind::Float, tch::Device::Cpu)).set_requires_grad(true);
+        let mut a = Adam::new(vec![("w".into(), var.shallow_clone())], 1e-2).unwrap();
+        let loss = (&var * Tensor::from_slice(&[1.0f32, -2.0, 3.0, 0.5])).sum(Kind::Float);
+        a.step(&loss, 10.0).unwrap();
+        let state = a.state();
+        let var2 = Tensor::zeros([4], (Kind::Float, tch::Device::Cpu)).set_requires_grad(true);
+        let mut b = Adam::new(vec![("w".into(), var2)], 1e-2).unwrap();
+        b.load_state(&state).unwrap();
+        assert_eq!(
+            (a.m.clone(), a.v.clone(), a.t),
+            (b.m.clone(), b.v.clone(), b.t)
+        );
+        let short = vec![
+            (
+                "adam.m".into(),
+                Tensor::zeros([3], (Kind::Float, tch::Device::Cpu)),
+            ),
+            (
+                "adam.v".into(),
+                Tensor::zeros([3], (Kind::Float, tch::Device::Cpu)),
+            ),
+            ("adam.t".into(), Tensor::from(1i64)),
+        ];
+        let err = b.load_state(&short).unwrap_err().to_string();
+        assert!(err.contains("entries"), "{err}");
+        let err = b.load_state(&state[..2]).unwrap_err().to_string();
+        assert!(err.contains("adam.t"), "{err}");
     }
 }

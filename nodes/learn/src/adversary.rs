@@ -1151,9 +1151,7 @@ impl AdversaryLearner {
                     if self.ppo.ent_coef > 0.0 {
                         loss -= ls.f_sum(Kind::Float)? * self.ppo.ent_coef;
                     }
-                    self.adam.zero_grad();
-                    loss.f_backward()?;
-                    self.adam.step(self.ppo.max_grad_norm)?;
+                    self.adam.step(&loss, self.ppo.max_grad_norm)?;
                     pl += policy_loss.f_double_value(&[])?;
                     vl += value_loss.f_double_value(&[])?;
                     kl += tch::no_grad(|| -> Result<f64, LearnError> {

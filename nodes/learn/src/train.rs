@@ -135,9 +135,11 @@ pub struct UpdateStats {
     pub steps_per_second: f64,
     /// Seconds spent collecting the rollout.
     pub rollout_seconds: f64,
-    /// Seconds spent in the gradient updates (adversary and victim).
+    /// Seconds from the end of the rollout to the end of both updates (the adversary's update
+    /// runs on its own thread beside the victim's).
     pub learn_seconds: f64,
-    /// Seconds spent in the adversary's updates (0 without an adversary).
+    /// Seconds the adversary's updates took on their thread (0 without an adversary); they
+    /// overlap `learn_seconds`.
     pub adversary_seconds: f64,
     /// The adversary's update (all zero without an adversary).
     pub adversary: AdversaryStats,
@@ -601,35 +603,56 @@ impl Trainer {
     }
 
     /// Collects one rollout and performs one PPO(-Lagrangian) update and the dual step.
+    ///
+    /// Algorithm 1 runs the adversary's N_adv PPO phases on the rollout, then the victim's
+    /// update. Neither reads what the other changes (the adversary learns from its own stored
+    /// decisions and rewards, the victim from the stored rollout; they share no variables,
+    /// optimiser or random stream), so they run at once on two threads with the same result as
+    /// one after the other: on two cores RADAR's adversary costs little more than its rollout.
     pub fn update(&mut self) -> Result<UpdateStats, LearnError> {
         let t0 = Instant::now();
         let ro = self.collect()?;
         let rollout_seconds = t0.elapsed().as_secs_f64();
-        // Algorithm 1: the adversary's N_adv PPO phases on this rollout, then the victim.
-        let t_adv = Instant::now();
-        let adversary = match self.adv.as_mut() {
-            Some(a) => a.update()?,
-            None => AdversaryStats::default(),
-        };
-        let adversary_seconds = t_adv.elapsed().as_secs_f64();
-        let (adv_r, ret_r) = self.gae(&ro, &ro.rew, &ro.val, &ro.boot_val, &ro.last_val);
+        let mut adv = self.adv.take();
+        let (victim, adversary) = std::thread::scope(|s| {
+            let handle = adv.as_mut().map(|a| {
+                s.spawn(move || {
+                    let t = Instant::now();
+                    a.update().map(|stats| (stats, t.elapsed().as_secs_f64()))
+                })
+            });
+            let victim = self.learn(&ro);
+            let adversary = match handle {
+                None => Ok((AdversaryStats::default(), 0.0)),
+                Some(h) => h.join().unwrap_or_else(|_| {
+                    Err(LearnError::Config("the adversary update panicked".into()))
+                }),
+            };
+            (victim, adversary)
+        });
+        self.adv = adv;
+        let mut stats = victim?;
+        (stats.adversary, stats.adversary_seconds) = adversary?;
+        let secs = t0.elapsed().as_secs_f64();
+        self.wall_seconds += secs;
+        stats.steps_per_second = self.cfg.rollout_len as f64 / secs;
+        stats.rollout_seconds = rollout_seconds;
+        stats.learn_seconds = secs - rollout_seconds;
+        Ok(stats)
+    }
+
+    /// The victim's update on a collected rollout (PPO(-Lagrangian) and the dual step, or CPO);
+    /// the timing and adversary fields of the result are filled in by [`Trainer::update`].
+    fn learn(&mut self, ro: &Rollout) -> Result<UpdateStats, LearnError> {
+        let (adv_r, ret_r) = self.gae(ro, &ro.rew, &ro.val, &ro.boot_val, &ro.last_val);
         let lagrangian = self.ac.has_cost_critic();
         let (adv_c, ret_c) = if lagrangian {
-            self.gae(&ro, &ro.cost, &ro.cval, &ro.boot_cval, &ro.last_cval)
+            self.gae(ro, &ro.cost, &ro.cval, &ro.boot_cval, &ro.last_cval)
         } else {
             (vec![0.0; adv_r.len()], vec![0.0; adv_r.len()])
         };
         if self.cfg.method == Method::Cpo {
-            return self.cpo_learn(
-                &ro,
-                &adv_r,
-                &ret_r,
-                &adv_c,
-                &ret_c,
-                t0,
-                rollout_seconds,
-                (adversary_seconds, adversary),
-            );
+            return self.cpo_learn(ro, &adv_r, &ret_r, &adv_c, &ret_c);
         }
         let beta = if lagrangian { self.beta } else { 0.0 };
         let mut adv: Vec<f64> = adv_r
@@ -643,13 +666,17 @@ impl Trainer {
         adv.iter_mut().for_each(|a| *a = (*a - mean) / (std + 1e-8));
 
         let (od, ad) = (self.spec.obs_dim as i64, self.spec.act_dim as i64);
-        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        let obs = to_tensor(&ro.obs, &[b as i64, od])?;
-        let act = to_tensor(&ro.act, &[b as i64, ad])?;
-        let old_logp = to_tensor(&ro.logp, &[b as i64])?;
-        let adv_t = to_tensor(&f32s(&adv), &[b as i64])?;
-        let ret_t = to_tensor(&f32s(&ret_r), &[b as i64])?;
-        let cret_t = to_tensor(&f32s(&ret_c), &[b as i64])?;
+        // One row per sample: obs, action, old log-probability, advantage, return, cost return;
+        // a minibatch is one `index_select` of rows and views of its columns.
+        let width = od + ad + 4;
+        let mut rows = Vec::with_capacity(b * width as usize);
+        for i in 0..b {
+            let (o, a) = (i * od as usize, i * ad as usize);
+            rows.extend_from_slice(&ro.obs[o..o + od as usize]);
+            rows.extend_from_slice(&ro.act[a..a + ad as usize]);
+            rows.extend([ro.logp[i], adv[i] as f32, ret_r[i] as f32, ret_c[i] as f32]);
+        }
+        let rows = to_tensor(&rows, &[b as i64, width])?;
 
         let mut idx: Vec<i64> = (0..b as i64).collect();
         let mb = self.cfg.minibatch;
@@ -659,30 +686,27 @@ impl Trainer {
         let sa_eps = (self.cfg.method == Method::SaPpo)
             .then(|| sa::sa_epsilon(&self.cfg.sa, self.steps, self.cfg.total_steps));
         let mut sr = 0.0;
+        let mut log_ratios = vec![0f32; mb];
         for _ in 0..self.cfg.epochs {
             idx.shuffle(&mut self.rng);
             for chunk in idx.chunks(mb) {
-                let ix = Tensor::from_slice(chunk);
-                let o = obs.f_index_select(0, &ix)?;
-                let a = act.f_index_select(0, &ix)?;
-                let lp_old = old_logp.f_index_select(0, &ix)?;
-                let adv_mb = adv_t.f_index_select(0, &ix)?;
+                let batch = rows.f_index_select(0, &Tensor::from_slice(chunk))?;
+                let col = |j: i64| batch.f_select(1, od + ad + j);
+                let o = batch.f_narrow(1, 0, od)?;
+                let a = batch.f_narrow(1, od, ad)?;
                 let lp = self.ac.log_prob(&o, &a)?;
-                let log_ratio = &lp - &lp_old;
+                let log_ratio = &lp - &col(0)?;
                 let ratio = log_ratio.f_exp()?;
+                let adv_mb = col(1)?;
                 let surr1 = &ratio * &adv_mb;
                 let surr2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)? * &adv_mb;
                 let policy_loss = -surr1.f_minimum(&surr2)?.f_mean(Kind::Float)?;
                 let v = self.ac.value(&o)?;
-                let value_loss = (v - ret_t.f_index_select(0, &ix)?)
-                    .f_square()?
-                    .f_mean(Kind::Float)?;
+                let value_loss = (v - col(2)?).f_square()?.f_mean(Kind::Float)?;
                 let mut loss = &policy_loss + &value_loss * self.cfg.vf_coef;
                 if lagrangian {
                     let c = self.ac.cost_value(&o)?;
-                    let cost_loss = (c - cret_t.f_index_select(0, &ix)?)
-                        .f_square()?
-                        .f_mean(Kind::Float)?;
+                    let cost_loss = (c - col(3)?).f_square()?.f_mean(Kind::Float)?;
                     cl += cost_loss.f_double_value(&[])?;
                     loss += cost_loss * self.cfg.vf_coef;
                 }
@@ -694,22 +718,16 @@ impl Trainer {
                     sr += reg.f_double_value(&[])?;
                     loss += reg * self.cfg.sa.kappa;
                 }
-                self.adam.zero_grad();
-                loss.f_backward()?;
-                self.adam.step(self.cfg.max_grad_norm)?;
+                self.adam.step(&loss, self.cfg.max_grad_norm)?;
                 pl += policy_loss.f_double_value(&[])?;
                 vl += value_loss.f_double_value(&[])?;
-                tch::no_grad(|| -> Result<(), LearnError> {
-                    // Schulman's low-variance estimator of KL(old ‖ new).
-                    let k = ((ratio.f_sub_scalar(1.0)?) - &log_ratio).f_mean(Kind::Float)?;
-                    kl += k.f_double_value(&[])?;
-                    let clipped = (ratio.f_sub_scalar(1.0)?).f_abs()?.f_gt(clip)?;
-                    cf += clipped
-                        .f_to_kind(Kind::Float)?
-                        .f_mean(Kind::Float)?
-                        .f_double_value(&[])?;
-                    Ok(())
-                })?;
+                // Diagnostics from the minibatch's log-ratios, in Rust (a handful of libtorch
+                // reductions per minibatch cost more than the numbers are worth).
+                let n = chunk.len();
+                log_ratio.f_detach()?.f_copy_data(&mut log_ratios, n)?;
+                let (k, c) = ratio_stats(&log_ratios[..n], clip);
+                kl += k;
+                cf += c;
                 count += 1.0;
             }
         }
@@ -739,8 +757,6 @@ impl Trainer {
             );
         }
         self.iteration += 1;
-        let secs = t0.elapsed().as_secs_f64();
-        self.wall_seconds += secs;
         Ok(UpdateStats {
             iteration: self.iteration,
             steps: self.steps,
@@ -754,11 +770,11 @@ impl Trainer {
             approx_kl: kl / count,
             clip_fraction: cf / count,
             entropy: self.ac.entropy()?.f_double_value(&[])?,
-            steps_per_second: self.cfg.rollout_len as f64 / secs,
-            rollout_seconds,
-            learn_seconds: secs - rollout_seconds,
-            adversary_seconds,
-            adversary,
+            steps_per_second: 0.0,
+            rollout_seconds: 0.0,
+            learn_seconds: 0.0,
+            adversary_seconds: 0.0,
+            adversary: AdversaryStats::default(),
             sa_regulariser: sr / count,
             sa_epsilon: sa_eps.unwrap_or(0.0),
             cpo: None,
@@ -778,7 +794,6 @@ impl Trainer {
 
     /// The CPO update (see [`crate::cpo`]): one constrained natural-gradient policy step on the
     /// whole rollout, then `epochs` passes of Adam minibatches on the reward and cost critics.
-    #[allow(clippy::too_many_arguments)]
     fn cpo_learn(
         &mut self,
         ro: &Rollout,
@@ -786,9 +801,6 @@ impl Trainer {
         ret_r: &[f64],
         adv_c: &[f64],
         ret_c: &[f64],
-        t0: Instant,
-        rollout_seconds: f64,
-        (adversary_seconds, adversary): (f64, AdversaryStats),
     ) -> Result<UpdateStats, LearnError> {
         let b = adv_r.len();
         let mean_r = adv_r.iter().sum::<f64>() / b as f64;
@@ -833,17 +845,13 @@ impl Trainer {
                     .f_square()?
                     .f_mean(Kind::Float)?;
                 let loss = (&value_loss + &cost_loss) * self.cfg.vf_coef;
-                self.adam.zero_grad();
-                loss.f_backward()?;
-                self.adam.step(self.cfg.max_grad_norm)?;
+                self.adam.step(&loss, self.cfg.max_grad_norm)?;
                 vl += value_loss.f_double_value(&[])?;
                 cl += cost_loss.f_double_value(&[])?;
                 count += 1.0;
             }
         }
         self.iteration += 1;
-        let secs = t0.elapsed().as_secs_f64();
-        self.wall_seconds += secs;
         Ok(UpdateStats {
             iteration: self.iteration,
             steps: self.steps,
@@ -857,11 +865,11 @@ impl Trainer {
             approx_kl: step.kl,
             clip_fraction: 0.0,
             entropy: self.ac.entropy()?.f_double_value(&[])?,
-            steps_per_second: self.cfg.rollout_len as f64 / secs,
-            rollout_seconds,
-            learn_seconds: secs - rollout_seconds,
-            adversary_seconds,
-            adversary,
+            steps_per_second: 0.0,
+            rollout_seconds: 0.0,
+            learn_seconds: 0.0,
+            adversary_seconds: 0.0,
+            adversary: AdversaryStats::default(),
             sa_regulariser: 0.0,
             sa_epsilon: 0.0,
             cpo: Some(step),
@@ -1079,6 +1087,22 @@ impl Trainer {
 
 /// (mean return, mean cost) of the episodes that ended in the rollout (NaN when none) and Ĵc:
 /// their mean cost, else the per-step cost rate times the horizon.
+/// Schulman's low-variance estimator of KL(old ‖ new), mean of (ρ − 1) − log ρ, and the
+/// fraction of samples with |ρ − 1| > clip, from the log-ratios log ρ.
+fn ratio_stats(log_ratios: &[f32], clip: f64) -> (f64, f64) {
+    let n = log_ratios.len().max(1) as f64;
+    let (mut kl, mut clipped) = (0.0, 0.0);
+    for lr in log_ratios {
+        let lr = f64::from(*lr);
+        let r = lr.exp();
+        kl += (r - 1.0) - lr;
+        if (r - 1.0).abs() > clip {
+            clipped += 1.0;
+        }
+    }
+    (kl / n, clipped / n)
+}
+
 fn episode_means(ro: &Rollout, horizon: usize) -> (f64, f64, f64) {
     if ro.finished.is_empty() {
         let rate = ro.cost.iter().sum::<f64>() / ro.cost.len() as f64;
