@@ -19,6 +19,7 @@
     hidden: [256, 256]       # MLP widths of policy and critics (ReLU)
     init_log_std: -0.5       # initial log std, normalised action units ([-1, 1] = actuator range)
     obs_clip: 10.0           # observation normaliser clip
+    cost_critic: shared      # shared (a c.out head on the value net's hidden layers) | separate (a 2x256 net of its own); ppo_lag, rsrl, radar, radar_step, cpo
     lagrangian:              # PPO-Lagrangian of radar
       schedule: adaptive     # adaptive | fixed:V | none
       beta_init: 0.0         # initial Lagrange multiplier

@@ -45,10 +45,14 @@ pub struct ActorCriticConfig {
     /// Hidden widths of the value net (`v.0`, `v.2`, ...). Default `[256, 256]`.
     #[serde(default = "default_hidden")]
     pub v_hidden: Vec<usize>,
-    /// Also build a cost critic (`c.0`, `c.2`, ..., `c.out`, same widths as the value net) for
-    /// PPO-Lagrangian. Default `false`.
+    /// Also build a cost critic for PPO-Lagrangian. Default `false`.
     #[serde(default)]
     pub cost_critic: bool,
+    /// The cost critic is an output head `c.out` on the value net's hidden layers (one trunk,
+    /// two heads) instead of a net of its own (`c.0`, `c.2`, ..., `c.out`, the value net's
+    /// widths). Default `false` (a net of its own).
+    #[serde(default)]
+    pub cost_head_on_value_trunk: bool,
     /// Hidden activation of both nets. Default `relu`.
     #[serde(default = "default_activation")]
     pub activation: Activation,
@@ -70,6 +74,7 @@ impl ActorCriticConfig {
             pi_hidden: default_hidden(),
             v_hidden: default_hidden(),
             cost_critic: false,
+            cost_head_on_value_trunk: false,
             activation: default_activation(),
             init_log_std: 0.0,
             orthogonal_init: true,
@@ -155,7 +160,8 @@ fn activate(activation: Activation, x: Tensor) -> Result<Tensor, LearnError> {
 }
 
 /// Gaussian actor-critic: a policy MLP `pi.0, pi.2, ... -> pi.mean` with a state-independent
-/// `pi.log_std`, and a separate value MLP `v.0, v.2, ... -> v.out`.
+/// `pi.log_std`, a separate value MLP `v.0, v.2, ... -> v.out`, and optionally a cost critic
+/// (`c.out` on the value MLP's hidden layers, or an MLP `c.0, c.2, ... -> c.out` of its own).
 ///
 /// Variable names follow PyTorch's `nn.Sequential` numbering (activations take the odd
 /// indices), weights are `[out, in]`: [`export_policy`](crate::export_policy) writes them
@@ -170,7 +176,14 @@ pub struct ActorCritic {
     log_std: Tensor,
     v: Vec<Affine>,
     v_out: Affine,
-    c: Option<(Vec<Affine>, Affine)>,
+    c: Option<CostCritic>,
+}
+
+/// The cost critic: a net of its own, or a head on the value net's trunk.
+#[derive(Debug)]
+enum CostCritic {
+    Net(Vec<Affine>, Affine),
+    Head(Affine),
 }
 
 impl ActorCritic {
@@ -218,13 +231,23 @@ impl ActorCritic {
             Init::Const(config.init_log_std),
         )?;
         let v_out = Affine::new(&(&root / "v"), "out", v_width, 1, ortho.then_some(1.0))?;
-        let c = if config.cost_critic {
-            let (c, c_width) = mlp("c", &config.v_hidden)?;
-            let c_out = Affine::new(&(&root / "c"), "out", c_width, 1, ortho.then_some(1.0))?;
-            Some((c, c_out))
-        } else {
-            None
+        let c_path = &root / "c";
+        let c = match (config.cost_critic, config.cost_head_on_value_trunk) {
+            (false, _) => None,
+            (true, true) => Some(CostCritic::Head(Affine::new(
+                &c_path,
+                "out",
+                v_width,
+                1,
+                ortho.then_some(1.0),
+            )?)),
+            (true, false) => {
+                let (c, c_width) = mlp("c", &config.v_hidden)?;
+                let c_out = Affine::new(&c_path, "out", c_width, 1, ortho.then_some(1.0))?;
+                Some(CostCritic::Net(c, c_out))
+            }
         };
+        drop(c_path);
         drop(root);
         Ok(Self {
             config,
@@ -267,11 +290,7 @@ impl ActorCritic {
     /// Mean of the Gaussian policy (unclipped), `[batch, act_dim]`.
     pub fn mean(&self, obs: &Tensor) -> Result<Tensor, LearnError> {
         self.check_obs(obs)?;
-        let mut x = obs.shallow_clone();
-        for layer in &self.pi {
-            x = activate(self.config.activation, layer.forward(&x)?)?;
-        }
-        self.pi_mean.forward(&x)
+        self.pi_mean.forward(&self.hidden(&self.pi, obs)?)
     }
 
     /// The state-independent log standard deviation, `[act_dim]`.
@@ -279,27 +298,44 @@ impl ActorCritic {
         &self.log_std
     }
 
-    /// State value, `[batch]`.
-    pub fn value(&self, obs: &Tensor) -> Result<Tensor, LearnError> {
-        self.check_obs(obs)?;
-        let mut x = obs.shallow_clone();
-        for layer in &self.v {
-            x = activate(self.config.activation, layer.forward(&x)?)?;
-        }
-        Ok(self.v_out.forward(&x)?.f_squeeze_dim(-1)?)
-    }
-
-    /// Cost value (the cost critic), `[batch]`; an error when the net has no cost critic.
-    pub fn cost_value(&self, obs: &Tensor) -> Result<Tensor, LearnError> {
-        self.check_obs(obs)?;
-        let (layers, out) = self.c.as_ref().ok_or_else(|| {
-            LearnError::Config("this actor-critic was built without a cost critic".into())
-        })?;
+    fn hidden(&self, layers: &[Affine], obs: &Tensor) -> Result<Tensor, LearnError> {
         let mut x = obs.shallow_clone();
         for layer in layers {
             x = activate(self.config.activation, layer.forward(&x)?)?;
         }
-        Ok(out.forward(&x)?.f_squeeze_dim(-1)?)
+        Ok(x)
+    }
+
+    /// State value, `[batch]`.
+    pub fn value(&self, obs: &Tensor) -> Result<Tensor, LearnError> {
+        self.check_obs(obs)?;
+        Ok(self
+            .v_out
+            .forward(&self.hidden(&self.v, obs)?)?
+            .f_squeeze_dim(-1)?)
+    }
+
+    /// Cost value (the cost critic), `[batch]`; an error when the net has no cost critic.
+    pub fn cost_value(&self, obs: &Tensor) -> Result<Tensor, LearnError> {
+        self.values(obs)?.1.ok_or_else(|| {
+            LearnError::Config("this actor-critic was built without a cost critic".into())
+        })
+    }
+
+    /// State value and, with a cost critic, cost value, `[batch]` each: one pass through a
+    /// trunk the two share.
+    pub fn values(&self, obs: &Tensor) -> Result<(Tensor, Option<Tensor>), LearnError> {
+        self.check_obs(obs)?;
+        let trunk = self.hidden(&self.v, obs)?;
+        let value = self.v_out.forward(&trunk)?.f_squeeze_dim(-1)?;
+        let cost = match &self.c {
+            None => None,
+            Some(CostCritic::Head(out)) => Some(out.forward(&trunk)?.f_squeeze_dim(-1)?),
+            Some(CostCritic::Net(layers, out)) => {
+                Some(out.forward(&self.hidden(layers, obs)?)?.f_squeeze_dim(-1)?)
+            }
+        };
+        Ok((value, cost))
     }
 
     /// True when the net has a cost critic.
@@ -349,8 +385,26 @@ impl ActorCritic {
             .collect()
     }
 
-    /// Every variable (policy, `pi.log_std`, value net) as f32 CPU tensors in PyTorch layout.
+    /// Every variable (policy, `pi.log_std`, value net, cost critic) as f32 CPU tensors in
+    /// PyTorch layout. A cost head on the value trunk is written as a net of its own (`c.0`,
+    /// `c.2`, ... copies of `v.0`, `v.2`, ..., then `c.out`): the same function, in the one
+    /// critic layout of the frozen format.
     pub fn tensors(&self) -> Result<TensorMap, LearnError> {
+        let mut map = self.variables()?;
+        if let Some(CostCritic::Head(_)) = &self.c {
+            for layer in &self.v {
+                let k = layer.name.trim_start_matches("v.");
+                for part in ["weight", "bias"] {
+                    if let Some(t) = map.get(&format!("{}.{part}", layer.name)).cloned() {
+                        map.insert(format!("c.{k}.{part}"), t);
+                    }
+                }
+            }
+        }
+        Ok(map)
+    }
+
+    fn variables(&self) -> Result<TensorMap, LearnError> {
         let mut map = TensorMap::new();
         for (name, var) in self.vs.variables() {
             let t = var

@@ -171,6 +171,31 @@ impl Default for LagrangianConfig {
     }
 }
 
+/// How the cost critic of the methods with one (`ppo_lag`, `rsrl`, `radar`, `radar_step`,
+/// `cpo`) is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CostCritic {
+    /// An output head `c.out` on the value net's hidden layers: one trunk, two heads, so the
+    /// cost critic costs one 256 → 1 layer instead of a third 2×256 net (PPO-Lagrangian's
+    /// training time went from 1.4× PPO's to 1.1×; on two seeds, returns and costs after
+    /// 100 000 lane-keeping steps and 30 000 voltage-control `radar` steps were within seed
+    /// noise of the separate net's). Default.
+    #[default]
+    Shared,
+    /// A net of its own (`c.0`, `c.2`, ..., `c.out`, the value net's widths), as in OmniSafe.
+    Separate,
+}
+
+impl fmt::Display for CostCritic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CostCritic::Shared => "shared",
+            CostCritic::Separate => "separate",
+        })
+    }
+}
+
 /// Which learned adversary a method trains against (SPEC §2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -405,6 +430,8 @@ pub struct TrainConfig {
     pub init_log_std: f64,
     /// Observation normaliser clip. Default 10.
     pub obs_clip: f64,
+    /// How the cost critic is built (methods with one). Default `shared`.
+    pub cost_critic: CostCritic,
     /// PPO-Lagrangian settings (used by `ppo_lag`, `rsrl`, `radar`).
     pub lagrangian: LagrangianConfig,
     /// The learned adversary (used by `rarl`, `rsrl`, `radar`).
@@ -440,6 +467,7 @@ impl Default for TrainConfig {
             hidden: vec![256, 256],
             init_log_std: -0.5,
             obs_clip: 10.0,
+            cost_critic: CostCritic::Shared,
             lagrangian: LagrangianConfig::default(),
             adversary: AdversaryConfig::default(),
             cpo: CpoConfig::default(),

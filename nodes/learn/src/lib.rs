@@ -89,9 +89,8 @@ pub use train::{EnvParams, Trainer, UpdateStats};
 /// the environment variable `RADAR_TORCH_THREADS` (a positive integer; anything else is
 /// ignored with a warning). Call it once at start-up of trainers and tests.
 ///
-/// `RADAR_TORCH_THREADS=2` speeds RADAR up on a 2-core machine (measured, release: RADAR
-/// 1 980 → 2 480 env steps/s on lane keeping, PPO about unchanged at ≈ 3 850); a run stays
-/// reproducible for the same thread count, but not across counts.
+/// A run stays reproducible for the same `RADAR_TORCH_THREADS`, but not across counts. The
+/// trainer's own threads ([`learner_threads`]) are another matter: they never change a result.
 ///
 /// Why: RL networks are small (2×256), so libtorch's intra-op thread pool costs more in
 /// synchronisation than it gains, and it competes with environment stepping for the few cores
@@ -102,6 +101,26 @@ pub fn torch_single_thread() {
     tch::set_num_threads(torch_threads(
         std::env::var("RADAR_TORCH_THREADS").ok().as_deref(),
     ));
+}
+
+/// How many threads a [`Trainer`] spreads an update over: 2 (default) runs a learned
+/// adversary's update beside the victim's; 1 runs both on the calling thread, in the order
+/// Algorithm 1 reads. Set by the environment variable `RADAR_LEARNER_THREADS` (`1` or `2`;
+/// anything else is ignored with a warning). The two updates share no variables, optimiser or
+/// random stream, so both settings give the same weights bit for bit.
+pub fn learner_threads() -> usize {
+    parse_learner_threads(std::env::var("RADAR_LEARNER_THREADS").ok().as_deref())
+}
+
+fn parse_learner_threads(value: Option<&str>) -> usize {
+    match value.map(str::trim) {
+        None | Some("2") => 2,
+        Some("1") => 1,
+        Some(other) => {
+            eprintln!("warning: RADAR_LEARNER_THREADS={other:?} is not 1 or 2; using 2");
+            2
+        }
+    }
 }
 
 /// The intra-op thread count for a `RADAR_TORCH_THREADS` value (`None`: unset).
@@ -129,5 +148,9 @@ mod thread_tests {
         assert_eq!(super::torch_threads(Some("0")), 1);
         assert_eq!(super::torch_threads(Some("two")), 1);
         assert_eq!(super::torch_threads(Some("1000")), 1);
+        assert_eq!(super::parse_learner_threads(None), 2);
+        assert_eq!(super::parse_learner_threads(Some("1")), 1);
+        assert_eq!(super::parse_learner_threads(Some(" 2 ")), 2);
+        assert_eq!(super::parse_learner_threads(Some("3")), 2);
     }
 }

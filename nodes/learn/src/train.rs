@@ -53,7 +53,7 @@ use crate::adversary::{
     Adversary, AdversaryLearner, AdversaryStats, LearnerState, MemberStep, member_states,
     step_members,
 };
-use crate::config::{BetaSchedule, Method, TrainConfig};
+use crate::config::{BetaSchedule, CostCritic, Method, TrainConfig};
 use crate::cpo::{self, CpoBatch, CpoStats};
 use crate::sa;
 use crate::smoothing::{SmoothingCertificate, certificate};
@@ -196,6 +196,8 @@ pub struct Trainer {
     adv: Option<AdversaryLearner>,
     /// `rs_rl`: σ of the Gaussian noise added to the raw observations in training.
     obs_noise: Option<f64>,
+    /// Run a learned adversary's update beside the victim's ([`crate::learner_threads`]).
+    parallel: bool,
 }
 
 /// Rollout storage for one update (time-major: index `t * n + i`).
@@ -244,6 +246,7 @@ impl Trainer {
             v_hidden: cfg.hidden.clone(),
             init_log_std: cfg.init_log_std,
             cost_critic: cfg.uses_cost_critic(),
+            cost_head_on_value_trunk: cfg.cost_critic == CostCritic::Shared,
             ..ActorCriticConfig::new(spec.obs_dim, spec.act_dim)
         };
         let ac = ActorCritic::new(ac_cfg, Device::Cpu, seed as i64)?;
@@ -301,7 +304,15 @@ impl Trainer {
             wall_seconds: 0.0,
             adv,
             obs_noise,
+            parallel: crate::learner_threads() > 1,
         })
+    }
+
+    /// Spreads updates over `threads` threads (1 or more; see [`crate::learner_threads`],
+    /// whose value a new trainer starts with): with 2 or more, a learned adversary's update
+    /// runs beside the victim's. The result is the same either way.
+    pub fn set_learner_threads(&mut self, threads: usize) {
+        self.parallel = threads > 1;
     }
 
     /// Environment steps trained.
@@ -359,11 +370,11 @@ impl Trainer {
 
     fn critics(&self, obs: &Tensor) -> Result<(Vec<f32>, Vec<f32>), LearnError> {
         tch::no_grad(|| {
-            let v = to_vec(&self.ac.value(obs)?)?;
-            let c = if self.ac.has_cost_critic() {
-                to_vec(&self.ac.cost_value(obs)?)?
-            } else {
-                vec![0.0; v.len()]
+            let (v, c) = self.ac.values(obs)?;
+            let v = to_vec(&v)?;
+            let c = match c {
+                Some(c) => to_vec(&c)?,
+                None => vec![0.0; v.len()],
             };
             Ok((v, c))
         })
@@ -614,6 +625,20 @@ impl Trainer {
         let ro = self.collect()?;
         let rollout_seconds = t0.elapsed().as_secs_f64();
         let mut adv = self.adv.take();
+        if !self.parallel || adv.is_none() {
+            let t = Instant::now();
+            let adversary = adv.as_mut().map(AdversaryLearner::update).transpose();
+            let adversary_seconds = t.elapsed().as_secs_f64();
+            self.adv = adv;
+            let adversary = adversary?.unwrap_or_default();
+            let stats = self.learn(&ro)?;
+            return Ok(self.finish_update(
+                stats,
+                (adversary, adversary_seconds),
+                t0,
+                rollout_seconds,
+            ));
+        }
         let (victim, adversary) = std::thread::scope(|s| {
             let handle = adv.as_mut().map(|a| {
                 s.spawn(move || {
@@ -631,14 +656,26 @@ impl Trainer {
             (victim, adversary)
         });
         self.adv = adv;
-        let mut stats = victim?;
-        (stats.adversary, stats.adversary_seconds) = adversary?;
+        let stats = victim?;
+        Ok(self.finish_update(stats, adversary?, t0, rollout_seconds))
+    }
+
+    /// Fills in the adversary's part and the timing of an update.
+    fn finish_update(
+        &mut self,
+        mut stats: UpdateStats,
+        (adversary, adversary_seconds): (AdversaryStats, f64),
+        t0: Instant,
+        rollout_seconds: f64,
+    ) -> UpdateStats {
         let secs = t0.elapsed().as_secs_f64();
         self.wall_seconds += secs;
+        stats.adversary = adversary;
+        stats.adversary_seconds = adversary_seconds;
         stats.steps_per_second = self.cfg.rollout_len as f64 / secs;
         stats.rollout_seconds = rollout_seconds;
         stats.learn_seconds = secs - rollout_seconds;
-        Ok(stats)
+        stats
     }
 
     /// The victim's update on a collected rollout (PPO(-Lagrangian) and the dual step, or CPO);
@@ -701,11 +738,10 @@ impl Trainer {
                 let surr1 = &ratio * &adv_mb;
                 let surr2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)? * &adv_mb;
                 let policy_loss = -surr1.f_minimum(&surr2)?.f_mean(Kind::Float)?;
-                let v = self.ac.value(&o)?;
+                let (v, c) = self.ac.values(&o)?;
                 let value_loss = (v - col(2)?).f_square()?.f_mean(Kind::Float)?;
                 let mut loss = &policy_loss + &value_loss * self.cfg.vf_coef;
-                if lagrangian {
-                    let c = self.ac.cost_value(&o)?;
+                if let Some(c) = c {
                     let cost_loss = (c - col(3)?).f_square()?.f_mean(Kind::Float)?;
                     cl += cost_loss.f_double_value(&[])?;
                     loss += cost_loss * self.cfg.vf_coef;
@@ -838,10 +874,12 @@ impl Trainer {
             for chunk in idx.chunks(self.cfg.minibatch) {
                 let ix = Tensor::from_slice(chunk);
                 let o = obs.f_index_select(0, &ix)?;
-                let value_loss = (self.ac.value(&o)? - ret_t.f_index_select(0, &ix)?)
+                let (v, c) = self.ac.values(&o)?;
+                let c = c.ok_or_else(|| LearnError::Config("cpo needs a cost critic".into()))?;
+                let value_loss = (v - ret_t.f_index_select(0, &ix)?)
                     .f_square()?
                     .f_mean(Kind::Float)?;
-                let cost_loss = (self.ac.cost_value(&o)? - cret_t.f_index_select(0, &ix)?)
+                let cost_loss = (c - cret_t.f_index_select(0, &ix)?)
                     .f_square()?
                     .f_mean(Kind::Float)?;
                 let loss = (&value_loss + &cost_loss) * self.cfg.vf_coef;

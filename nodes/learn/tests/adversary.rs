@@ -220,6 +220,31 @@ fn radar_same_seed_same_weights() {
     assert_ne!(a, c);
 }
 
+/// The adversary's update on its own thread beside the victim's gives the bytes of the two
+/// one after the other on one thread (they share no state).
+#[test]
+fn the_adversary_thread_does_not_change_the_result() {
+    let cfg = small(Method::Radar, 2 * 512);
+    let run = |threads: usize| {
+        let mut t =
+            Trainer::new(cfg.clone(), EnvParams::defaults(EnvKind::VoltageControl), 6).unwrap();
+        t.set_learner_threads(threads);
+        let mut adversary_rewards = Vec::new();
+        while !t.done() {
+            adversary_rewards.push(t.update().unwrap().adversary.mean_reward.to_bits());
+        }
+        let dir = tmp(&format!("threads-{threads}"));
+        t.save_adversary(&dir).unwrap();
+        let adversary = std::fs::read(dir.join("adversary.safetensors")).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        (weights(&t), adversary, adversary_rewards)
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.0, two.0, "policy bytes differ");
+    assert_eq!(one.1, two.1, "adversary bytes differ");
+    assert_eq!(one.2, two.2, "adversary rewards differ");
+}
+
 /// Resume exactness with the adversary in the checkpoint; L = 3 does not divide the rollout,
 /// so a held decision is pending across the checkpoint.
 #[test]
