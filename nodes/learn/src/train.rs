@@ -135,11 +135,12 @@ pub struct UpdateStats {
     pub steps_per_second: f64,
     /// Seconds spent collecting the rollout.
     pub rollout_seconds: f64,
-    /// Seconds from the end of the rollout to the end of both updates (the adversary's update
-    /// runs on its own thread beside the victim's).
+    /// Seconds from the end of the rollout to the end of both updates (by default the
+    /// adversary's update runs on its own thread beside the victim's; see
+    /// [`Trainer::set_learner_threads`]).
     pub learn_seconds: f64,
-    /// Seconds the adversary's updates took on their thread (0 without an adversary); they
-    /// overlap `learn_seconds`.
+    /// Seconds the adversary's updates took (0 without an adversary); on their own thread they
+    /// overlap the victim's update.
     pub adversary_seconds: f64,
     /// The adversary's update (all zero without an adversary).
     pub adversary: AdversaryStats,
