@@ -7,11 +7,11 @@
 //!
 //! The step is one fused pass in Rust over the flat parameter buffer: at these network sizes
 //! (≈ 140 000 parameters) the dozen libtorch element-wise kernels of the textbook formulas each
-//! stream half a megabyte through the cache, and together they were ≈ 20 % of a PPO update.
-//! The gradients come from `run_backward` (no zeroing, no accumulation into `.grad`) and are
-//! read where libtorch wrote them. The norm
-//! is summed in f64 over eight fixed lanes per variable and the update uses plain IEEE operations (no fused
-//! multiply-add), so the AVX2 and portable paths give the same bits on every x86-64 machine.
+//! stream half a megabyte through the cache; with the zeroing and accumulation of `.grad` they
+//! were ≈ 30 % of PPO's training time. The gradients come from `run_backward` and are read where
+//! libtorch wrote them. The norm is summed in f64 over eight fixed lanes per variable and the
+//! update uses plain IEEE operations (no fused multiply-add), so the AVX2 and portable paths
+//! give the same bits on every x86-64 machine.
 
 use tch::{Kind, Tensor};
 
@@ -179,13 +179,18 @@ impl Adam {
     }
 }
 
+/// True when `t` is a contiguous f32 CPU tensor of `len` elements: what the raw slices below
+/// need.
+fn is_flat_f32(t: &Tensor, len: usize) -> bool {
+    t.kind() == Kind::Float
+        && t.device() == tch::Device::Cpu
+        && t.is_contiguous()
+        && t.numel() == len
+}
+
 /// A gradient as a slice (it must be a contiguous f32 CPU tensor of `len` elements).
 fn f32_slice(t: &Tensor, len: usize) -> Result<&[f32], LearnError> {
-    if t.kind() != Kind::Float
-        || t.device() != tch::Device::Cpu
-        || !t.is_contiguous()
-        || t.numel() != len
-    {
+    if !is_flat_f32(t, len) {
         return Err(LearnError::Input(format!(
             "a gradient is not a contiguous f32 CPU tensor of {len} elements: {:?} {:?}",
             t.kind(),
@@ -207,11 +212,7 @@ fn f32_slice(t: &Tensor, len: usize) -> Result<&[f32], LearnError> {
 
 /// The flat parameter buffer as a mutable slice.
 fn flat_f32_mut(flat: &mut Tensor, len: usize) -> Result<&mut [f32], LearnError> {
-    if flat.kind() != Kind::Float
-        || flat.device() != tch::Device::Cpu
-        || !flat.is_contiguous()
-        || flat.numel() != len
-    {
+    if !is_flat_f32(flat, len) {
         return Err(LearnError::Input(
             "Adam's parameter buffer is no longer a contiguous f32 CPU tensor of its size".into(),
         ));

@@ -625,50 +625,28 @@ impl Trainer {
         let t0 = Instant::now();
         let ro = self.collect()?;
         let rollout_seconds = t0.elapsed().as_secs_f64();
-        let mut adv = self.adv.take();
-        if !self.parallel || adv.is_none() {
+        // The adversary's N_adv phases, timed on whichever thread runs them.
+        let adversary_update = |a: &mut AdversaryLearner| {
             let t = Instant::now();
-            let adversary = adv.as_mut().map(AdversaryLearner::update).transpose();
-            let adversary_seconds = t.elapsed().as_secs_f64();
-            self.adv = adv;
-            let adversary = adversary?.unwrap_or_default();
-            let stats = self.learn(&ro)?;
-            return Ok(self.finish_update(
-                stats,
-                (adversary, adversary_seconds),
-                t0,
-                rollout_seconds,
-            ));
-        }
-        let (victim, adversary) = std::thread::scope(|s| {
-            let handle = adv.as_mut().map(|a| {
-                s.spawn(move || {
-                    let t = Instant::now();
-                    a.update().map(|stats| (stats, t.elapsed().as_secs_f64()))
-                })
-            });
-            let victim = self.learn(&ro);
-            let adversary = match handle {
-                None => Ok((AdversaryStats::default(), 0.0)),
-                Some(h) => h.join().unwrap_or_else(|_| {
+            a.update().map(|stats| (stats, t.elapsed().as_secs_f64()))
+        };
+        let mut adv = self.adv.take();
+        let result = match adv.as_mut() {
+            Some(a) if self.parallel => std::thread::scope(|s| {
+                let handle = s.spawn(move || adversary_update(a));
+                let victim = self.learn(&ro);
+                let adversary = handle.join().unwrap_or_else(|_| {
                     Err(LearnError::Config("the adversary update panicked".into()))
-                }),
-            };
-            (victim, adversary)
-        });
+                });
+                victim.and_then(|v| Ok((v, adversary?)))
+            }),
+            Some(a) => adversary_update(a).and_then(|adversary| Ok((self.learn(&ro)?, adversary))),
+            None => self
+                .learn(&ro)
+                .map(|v| (v, (AdversaryStats::default(), 0.0))),
+        };
         self.adv = adv;
-        let stats = victim?;
-        Ok(self.finish_update(stats, adversary?, t0, rollout_seconds))
-    }
-
-    /// Fills in the adversary's part and the timing of an update.
-    fn finish_update(
-        &mut self,
-        mut stats: UpdateStats,
-        (adversary, adversary_seconds): (AdversaryStats, f64),
-        t0: Instant,
-        rollout_seconds: f64,
-    ) -> UpdateStats {
+        let (mut stats, (adversary, adversary_seconds)) = result?;
         let secs = t0.elapsed().as_secs_f64();
         self.wall_seconds += secs;
         stats.adversary = adversary;
@@ -676,7 +654,7 @@ impl Trainer {
         stats.steps_per_second = self.cfg.rollout_len as f64 / secs;
         stats.rollout_seconds = rollout_seconds;
         stats.learn_seconds = secs - rollout_seconds;
-        stats
+        Ok(stats)
     }
 
     /// The victim's update on a collected rollout (PPO(-Lagrangian) and the dual step, or CPO);
