@@ -38,8 +38,10 @@
       seq_len: 16            # truncated-BPTT chunk, in adversary decisions (lstm)
       lr: 0.0003             # adversary Adam learning rate
       n_adv: 2               # adversary PPO phases per policy update (N_adv)
-      epochs: 2              # epochs per adversary phase (N_adv x epochs passes per update)
-      minibatch: 1024        # adversary minibatch, in decisions (lstm: whole chunks of seq_len)
+      epochs: 10             # epochs per adversary phase (Table 2: the policy's; N_adv x epochs passes per update)
+      minibatch: 64          # adversary minibatch, in decisions (Table 2; lstm: whole chunks of seq_len)
       init_log_std: -0.5     # initial log std, in units of epsilon
+      critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
+      value_norm: true       # standardise the critic's targets by the running return mean and std
     eval_episodes: 10        # final nominal evaluation episodes (seeds disjoint from training)
     checkpoint_every: 25     # updates between checkpoints (0 = only at the end)

@@ -39,9 +39,11 @@
       seq_len: 16            # truncated-BPTT chunk, in adversary decisions (lstm)
       lr: 0.0003             # adversary Adam learning rate
       n_adv: 2               # adversary PPO phases per policy update (N_adv)
-      epochs: 2              # epochs per adversary phase (N_adv x epochs passes per update)
-      minibatch: 1024        # adversary minibatch, in decisions (lstm: whole chunks of seq_len)
+      epochs: 10             # epochs per adversary phase (Table 2: the policy's; N_adv x epochs passes per update)
+      minibatch: 64          # adversary minibatch, in decisions (Table 2; lstm: whole chunks of seq_len)
       init_log_std: -0.5     # initial log std, in units of epsilon
+      critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
+      value_norm: true       # standardise the critic's targets by the running return mean and std
     smoothing:               # randomized smoothing: training noise and the deployed smoothed policy
       sigma: default         # Gaussian noise std on every raw observation component, or default (lane 0.1, grid 0.02)
       samples: 100           # noisy copies averaged by the deployed policy

@@ -127,6 +127,23 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
             "--json".into(),
             out(&format!("{m}/nominal.json")),
         ])?;
+        // The strongest non-learned attack of the built-in table, on the same episodes and
+        // with the same bound and L: what the learned adversary has to beat.
+        run(vec![
+            "eval".into(),
+            "--policy".into(),
+            policy.clone(),
+            "--attack".into(),
+            "bias".into(),
+            "--corr-len".into(),
+            corr.clone(),
+            "--episodes".into(),
+            episodes.clone(),
+            "--seed".into(),
+            eval_seed.clone(),
+            "--json".into(),
+            out(&format!("{m}/bias.json")),
+        ])?;
         run(vec![
             "attack".into(),
             "train".into(),
@@ -175,12 +192,15 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
     );
     let _ = writeln!(
         md,
-        "| policy | nominal return | attacked return | attacked worst case | attacked cost | \
-         episodic violation rate | per-step violation rate |\n|---|---|---|---|---|---|---|"
+        "| policy | nominal return | under `bias` (in process) | under `lstm` (graph) | \
+         `lstm` worst case | `lstm` cost | episodic violation rate | per-step violation rate \
+         |\n|---|---|---|---|---|---|---|---|"
     );
     let mut series = Vec::new();
+    let mut losses = String::new();
     for m in METHODS {
         let nom = metrics(&d.out.join(m).join("nominal.json"))?;
+        let bias = metrics(&d.out.join(m).join("bias.json"))?;
         let att = metrics(&d.out.join(m).join("attacked.json"))?;
         // `radar launch --json` nests the SPEC §4 metrics under `summary`.
         let att = att.get("summary").cloned().unwrap_or(att);
@@ -189,11 +209,29 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
                 .and_then(serde_json::Value::as_f64)
                 .with_context(|| format!("{m}: no `{k}` in the results"))
         };
+        let (n, b, l) = (
+            f(&nom, "return_mean")?,
+            f(&bias, "return_mean")?,
+            f(&att, "return_mean")?,
+        );
+        let (strongest, lost) = if l <= b {
+            ("the learned `lstm` adversary", n - l)
+        } else {
+            (
+                "`bias` (the learned adversary fell short of it at this budget)",
+                n - b,
+            )
+        };
+        let _ = writeln!(
+            losses,
+            "- **{m}** lost {lost:.2} of its nominal {n:.2} to {strongest}; `lstm` took {:.2}, \
+             `bias` {:.2}.",
+            n - l,
+            n - b
+        );
         let _ = writeln!(
             md,
-            "| {m} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} |",
-            f(&nom, "return_mean")?,
-            f(&att, "return_mean")?,
+            "| {m} | {n:.2} | {b:.2} | {l:.2} | {:.2} | {:.2} | {:.2} | {:.3} |",
             f(&att, "return_min")?,
             f(&att, "cost_mean")?,
             f(&att, "episodic_violation_rate")?,
@@ -204,6 +242,7 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
             points: lateral_from_bag(&d.out.join("bags").join(m))?,
         });
     }
+    let _ = writeln!(md, "\n{losses}");
     let fig = d.out.join("lateral.png");
     xy_chart(
         &fig,

@@ -305,8 +305,10 @@ fn run_whitebox(
                     let started = std::time::Instant::now();
                     // Training episodes: the grid's training days, seeds of the adversary's own.
                     let mut train_env = params.make(false);
+                    // Against the policy as deployed (a smoothed rs_rl policy smooths).
+                    let mut actor = policy.deployed(seed ^ radar_learn::VICTIM_NOISE_SEED);
                     let victim = |o: &[f64], out: &mut [f64]| {
-                        if policy.act(o, out).is_err() {
+                        if actor.act(o, out).is_err() {
                             out.fill(0.0);
                         }
                     };

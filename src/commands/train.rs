@@ -11,6 +11,12 @@ use radar_envs::{Env as _, EnvKind};
 use radar_learn::config::{Method, TrainConfig};
 use radar_learn::train::checkpoint_dir;
 use radar_learn::{EnvParams, Trainer};
+
+/// The columns of `training.csv`, one row per update: the victim's return and cost of the
+/// episodes that ended in the update's rollout, β and the Ĵc the dual step used, the losses,
+/// and the training adversary's mean reward per step (−r + κc) and policy std in units of ε
+/// (NaN without a learned adversary).
+pub const TRAINING_CSV_HEADER: &str = "iteration,steps,mean_return,mean_cost,episodes,beta,jc,policy_loss,value_loss,cost_value_loss,approx_kl,clip_fraction,entropy,steps_per_second,adversary_mean_reward,adversary_std\n";
 use radar_params::{apply_overrides, load_ros_yaml};
 use radar_policy_runtime::FrozenPolicy;
 use serde::Serialize;
@@ -80,6 +86,88 @@ pub enum PolicyCommand {
         /// policy.json, or the directory holding it.
         file: PathBuf,
     },
+    /// Write a benchmark's built-in controller (lane keeping: the tuned linear state feedback;
+    /// voltage control: the droop controller) as a frozen policy, one linear layer, so every
+    /// attack and tool that takes a policy (`radar eval`, `radar launch`, the bench scripts)
+    /// takes it too.
+    Builtin {
+        /// Benchmark: lane_keeping or voltage_control.
+        #[arg(long)]
+        env: EnvKind,
+        /// Output directory (policy.json, policy.safetensors).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The built-in controller of `env` as a frozen policy: one identity layer on the raw
+/// observation (normaliser mean 0, std 1), its output clipped to the action range as every
+/// frozen policy's is — the controller's own law, with f32 weights.
+pub fn builtin_policy(
+    env: EnvKind,
+) -> anyhow::Result<(
+    radar_policy_runtime::PolicyMeta,
+    radar_policy_runtime::TensorMap,
+)> {
+    use radar_policy_runtime::{Activation, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap};
+    let spec = EnvParams::defaults(env).make(true).spec().clone();
+    let (od, ad) = (spec.obs_dim, spec.act_dim);
+    let mut w = vec![0f32; ad * od];
+    let mut b = vec![0f32; ad];
+    let (method, law) = match env {
+        EnvKind::LaneKeeping => {
+            let c = radar_envs::controllers::LaneLinear::default();
+            w[0] = -c.k_y as f32;
+            w[1] = -c.k_psi as f32;
+            (
+                "builtin_linear",
+                serde_json::json!({"k_y": c.k_y, "k_psi": c.k_psi}),
+            )
+        }
+        EnvKind::VoltageControl => {
+            let c = radar_envs::controllers::GridDroop::default();
+            let buses = radar_envs::controllers::GridDroop::LOAD_BUSES;
+            for k in 0..ad {
+                for &bus in &buses {
+                    w[k * od + bus] = (-c.gain / buses.len() as f64) as f32;
+                }
+                b[k] = (c.base + c.gain) as f32;
+            }
+            (
+                "builtin_droop",
+                serde_json::json!({"base": c.base, "gain": c.gain}),
+            )
+        }
+    };
+    let mut tensors = TensorMap::new();
+    tensors.insert("pi.mean.weight".into(), Tensor::new(vec![ad, od], w)?);
+    tensors.insert("pi.mean.bias".into(), Tensor::new(vec![ad], b)?);
+    let meta = PolicyMeta {
+        format: radar_policy_runtime::FORMAT.into(),
+        env: env.to_string(),
+        method: method.into(),
+        obs_dim: od,
+        act_dim: ad,
+        obs_norm: ObsNorm {
+            mean: vec![0.0; od],
+            std: vec![1.0; od],
+            clip: 1e9,
+        },
+        action_low: spec.action_low.clone(),
+        action_high: spec.action_high.clone(),
+        layers: vec![LayerSpec {
+            weight: "pi.mean.weight".into(),
+            bias: "pi.mean.bias".into(),
+            activation: Activation::Identity,
+        }],
+        smoothing: None,
+        seed: 0,
+        steps: 0,
+        config: law,
+        commit: COMMIT.to_string(),
+        metrics: serde_json::json!({}),
+    };
+    Ok((meta, tensors))
 }
 
 #[derive(Debug, Serialize)]
@@ -214,9 +302,24 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
     }
     let log_path = out.join("training.csv");
     let mut log = if log_path.exists() && a.resume {
-        std::fs::read_to_string(&log_path).unwrap_or_default()
+        let text = std::fs::read_to_string(&log_path)
+            .with_context(|| format!("reading {}", log_path.display()))?;
+        let header = text.lines().next().unwrap_or_default();
+        if !text.is_empty() && header != TRAINING_CSV_HEADER.trim_end() {
+            bail!(
+                "{}: its columns ({header}) are not this version's ({}); move it aside \
+                 to resume (a new one starts at the resumed update)",
+                log_path.display(),
+                TRAINING_CSV_HEADER.trim_end()
+            );
+        }
+        if text.is_empty() {
+            TRAINING_CSV_HEADER.to_string()
+        } else {
+            text
+        }
     } else {
-        "iteration,steps,mean_return,mean_cost,episodes,beta,policy_loss,value_loss,cost_value_loss,approx_kl,clip_fraction,entropy,steps_per_second,adversary_mean_reward\n".to_string()
+        TRAINING_CSV_HEADER.to_string()
     };
     let mut bag = match &a.record {
         Some(dir) => Some(
@@ -233,14 +336,16 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
         if cfg.method == Method::SaPpo {
             last_sa = Some((s.sa_regulariser, s.sa_epsilon));
         }
+        let adversary = s.adversary.decisions > 0;
         log.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             s.iteration,
             s.steps,
             s.mean_return,
             s.mean_cost,
             s.episodes,
             s.beta,
+            s.jc,
             s.policy_loss,
             s.value_loss,
             s.cost_value_loss,
@@ -248,11 +353,12 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
             s.clip_fraction,
             s.entropy,
             s.steps_per_second,
-            if s.adversary.decisions > 0 {
+            if adversary {
                 s.adversary.mean_reward
             } else {
                 f64::NAN
-            }
+            },
+            if adversary { s.adversary.std } else { f64::NAN },
         ));
         if let Some(bag) = bag.as_mut() {
             if a.record_every > 0 && s.iteration % a.record_every == 0 {
@@ -735,6 +841,18 @@ fn policy_json(path: &Path) -> PathBuf {
 
 pub fn run_policy(cmd: PolicyCommand) -> anyhow::Result<()> {
     match cmd {
+        PolicyCommand::Builtin { env, out } => {
+            if out.join(radar_policy_runtime::JSON_FILE).exists() {
+                bail!(
+                    "{}: already holds a policy; choose another --out",
+                    out.display()
+                );
+            }
+            let (meta, tensors) = builtin_policy(env)?;
+            let saved = radar_policy_runtime::save(&out, &meta, &tensors)?;
+            println!("wrote {}", saved.json.display());
+            Ok(())
+        }
         PolicyCommand::Info { file } => {
             let json = policy_json(&file);
             let policy = FrozenPolicy::load(&json)?;

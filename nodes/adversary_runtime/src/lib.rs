@@ -11,8 +11,11 @@
 //!
 //! - `lstm`: `adv.lstm.{l}.{w_ih,w_hh,b_ih,b_hh}` for every layer `l` (`[4h, in]`, `[4h, h]`,
 //!   `[4h]`, `[4h]`; PyTorch gate order i, f, g, o);
-//! - `mlp`: `adv.pi.{2l}.{weight,bias}` (tanh layers of the policy) and
-//!   `adv.v.{2l}.{weight,bias}` (the critic's, checked but not run);
+//! - `mlp`: `adv.pi.{2l}.{weight,bias}` (tanh layers of the policy);
+//! - the critic (checked but not run): with `critic: separate` (always for `mlp`, the default
+//!   for `lstm`) tanh layers `adv.v.{2l}.{weight,bias}` of its own on the input; with
+//!   `critic: shared` (an `lstm` only; files without the field) none, the head sits on the
+//!   LSTM's top hidden state;
 //! - both: `adv.pi.mean.{weight,bias}` (`[ξ, h]`, `[ξ]`), `adv.pi.log_std` (`[ξ]`) and the
 //!   value head `adv.v.out.{weight,bias}` (`[1, h]`, `[1]`, checked but not run).
 //!
@@ -150,13 +153,26 @@ pub struct AdversaryMeta {
     pub hidden: usize,
     /// Layers.
     pub layers: usize,
+    /// `separate` (the critic `adv.v.*` is a tanh MLP of its own) or `shared` (`adv.v.out`
+    /// on the LSTM trunk; files written before this field existed read as `shared`).
+    #[serde(default = "shared_critic")]
+    pub critic: String,
     /// Input normaliser (input = state, previous action, previous perturbation).
     pub input_norm: InputNorm,
     /// Environment steps trained.
     pub steps: u64,
 }
 
+fn shared_critic() -> String {
+    "shared".into()
+}
+
 impl AdversaryMeta {
+    /// True when the critic is a network of its own (`adv.v.{2l}` layers).
+    pub fn separate_critic(&self) -> bool {
+        self.critic == "separate"
+    }
+
     /// Input length: state + action + perturbation.
     pub fn input_dim(&self) -> usize {
         self.state_dim + self.act_dim + self.xi_dim
@@ -200,6 +216,15 @@ impl AdversaryMeta {
         }
         if self.corr_len == 0 {
             return Err("corr_len = 0: must be >= 1 (steps)".into());
+        }
+        match (self.kind, self.critic.as_str()) {
+            (_, "separate") | (LearnedKind::Lstm, "shared") => {}
+            (LearnedKind::Mlp, "shared") => {
+                return Err("critic = shared: an mlp adversary has a critic of its own".into());
+            }
+            (_, other) => {
+                return Err(format!("critic = `{other}`: expected separate or shared"));
+            }
         }
         if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
             return Err(format!(
@@ -418,19 +443,23 @@ impl LearnedAdversary {
             }
             LearnedKind::Mlp | LearnedKind::None => {
                 let mut pi = Vec::with_capacity(meta.layers);
-                for prefix in ["pi", "v"] {
-                    for l in 0..meta.layers {
-                        let i = if l == 0 { ind } else { h };
-                        let w = take(&format!("adv.{prefix}.{}.weight", 2 * l), &[h, i])?;
-                        let b = take(&format!("adv.{prefix}.{}.bias", 2 * l), &[h])?;
-                        if prefix == "pi" {
-                            pi.push(dense(w, b, i));
-                        }
-                    }
+                for l in 0..meta.layers {
+                    let i = if l == 0 { ind } else { h };
+                    let w = take(&format!("adv.pi.{}.weight", 2 * l), &[h, i])?;
+                    let b = take(&format!("adv.pi.{}.bias", 2 * l), &[h])?;
+                    pi.push(dense(w, b, i));
                 }
                 Body::Mlp(pi)
             }
         };
+        // The critic is checked but not run.
+        if meta.separate_critic() {
+            for l in 0..meta.layers {
+                let i = if l == 0 { ind } else { h };
+                take(&format!("adv.v.{}.weight", 2 * l), &[h, i])?;
+                take(&format!("adv.v.{}.bias", 2 * l), &[h])?;
+            }
+        }
         let mean = dense(
             take("adv.pi.mean.weight", &[xi, h])?,
             take("adv.pi.mean.bias", &[xi])?,
@@ -695,11 +724,11 @@ pub fn write_random(
             shapes.push((format!("{p}.b_ih"), vec![4 * hidden]));
             shapes.push((format!("{p}.b_hh"), vec![4 * hidden]));
         } else {
-            for net in ["pi", "v"] {
-                shapes.push((format!("adv.{net}.{}.weight", 2 * l), vec![hidden, i]));
-                shapes.push((format!("adv.{net}.{}.bias", 2 * l), vec![hidden]));
-            }
+            shapes.push((format!("adv.pi.{}.weight", 2 * l), vec![hidden, i]));
+            shapes.push((format!("adv.pi.{}.bias", 2 * l), vec![hidden]));
         }
+        shapes.push((format!("adv.v.{}.weight", 2 * l), vec![hidden, i]));
+        shapes.push((format!("adv.v.{}.bias", 2 * l), vec![hidden]));
     }
     shapes.push(("adv.pi.mean.weight".into(), vec![xi, hidden]));
     shapes.push(("adv.pi.mean.bias".into(), vec![xi]));
@@ -722,7 +751,7 @@ pub fn write_random(
         "epsilon": radar_attacks::default_epsilon(spec.kind, target),
         "corr_len": corr_len, "kappa": 1.0,
         "state_dim": spec.state_dim, "act_dim": spec.act_dim, "xi_dim": xi,
-        "hidden": hidden, "layers": layers,
+        "hidden": hidden, "layers": layers, "critic": "separate",
         "input_norm": {"count": 0, "mean": vec![0.0; ind], "m2": vec![0.0; ind], "clip": 10.0, "eps": 1e-8},
         "steps": 0
     });

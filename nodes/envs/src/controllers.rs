@@ -51,13 +51,14 @@ impl Default for GridDroop {
     }
 }
 
-/// The PQ (load) buses of the 14-bus case, 0-based.
-const LOAD_BUSES: [usize; 9] = [3, 4, 6, 8, 9, 10, 11, 12, 13];
-
 impl GridDroop {
+    /// The PQ (load) buses of the 14-bus case, 0-based: the readings the law averages.
+    pub const LOAD_BUSES: [usize; 9] = [3, 4, 6, 8, 9, 10, 11, 12, 13];
+
     /// Writes the six set-points for an 18-component observation.
     pub fn act(&self, obs: &[f64], action: &mut [f64]) {
-        let mean = LOAD_BUSES.iter().map(|&b| obs[b]).sum::<f64>() / LOAD_BUSES.len() as f64;
+        let buses = Self::LOAD_BUSES;
+        let mean = buses.iter().map(|&b| obs[b]).sum::<f64>() / buses.len() as f64;
         let sp = self.base + self.gain * (1.0 - mean);
         action.iter_mut().for_each(|a| *a = sp);
     }

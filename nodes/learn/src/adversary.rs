@@ -6,10 +6,13 @@
 //! a_{t−1} and the previous applied perturbation ξ_{t−1}, normalised by the adversary's own
 //! running [`ObsNormalizer`]. `lstm`: `layers` LSTM layers of `hidden` cells (PyTorch cell
 //! equations, `lstm.{l}.{w_ih,w_hh,b_ih,b_hh}`), a Gaussian head whose mean is
-//! `tanh(linear(h))` in units of ε and a learned state-independent `log_std`, and a value head
-//! `v.out` on the top hidden state (the critic shares the recurrent trunk). `mlp`: the same
-//! without memory: a `layers`×`hidden` tanh MLP policy and a separate critic MLP of the same
-//! size. A sample `u = mean + std·n` becomes `ξ = ε·u`, projected onto the
+//! `tanh(linear(h))` in units of ε and a learned state-independent `log_std`, and by default
+//! (`adversary.critic: separate`, the paper's §4.3) a critic network of its own: a
+//! `layers`×`hidden` tanh MLP `v.{0,2,…}` with head `v.out` on the same input (true state,
+//! previous action, previous perturbation: the plant's Markov state, so the value needs no
+//! memory). `critic: shared` puts `v.out` on the LSTM's top hidden state instead. `mlp`: the
+//! same without memory: a `layers`×`hidden` tanh MLP policy and a separate critic MLP of the
+//! same size. A sample `u = mean + std·n` becomes `ξ = ε·u`, projected onto the
 //! [`FeasibleSet`] (ε-set, then the sensor range or the actuator saturation around the
 //! nominal signal). The log-likelihood is taken in `u` (the projection is part of the
 //! environment).
@@ -26,9 +29,12 @@
 //! # Truncated BPTT
 //!
 //! During the rollout every decision stores the hidden state before it. For learning, each
-//! member's decisions are cut into chunks of `seq_len` consecutive decisions; a chunk starts
-//! from its stored hidden state, the hidden state is reset to zero at episode starts inside a
-//! chunk, and the PPO losses are masked means over the chunk's real decisions.
+//! member's decisions are cut into chunks of at most `seq_len` consecutive decisions of one
+//! episode; a chunk starts from its stored hidden state (zero at an episode start) and runs
+//! through libtorch's fused LSTM, and the PPO losses are masked means over the chunk's real
+//! decisions. A minibatch is whole chunks, closed once it holds `minibatch` decisions: 64
+//! (Table 2) counts decisions, the adversary's samples, as the policy's 64 counts steps, so
+//! the adversary takes as many gradient steps per sample as the policy does.
 //!
 //! # N_adv = 2
 //!
@@ -58,7 +64,7 @@ use tch::nn::{self, Init};
 use tch::{Device, Kind, Tensor};
 
 use crate::adam::Adam;
-use crate::config::{AdversaryConfig, AdversaryKind, TrainConfig};
+use crate::config::{AdversaryConfig, AdversaryCritic, AdversaryKind, TrainConfig};
 use crate::train::EnvParams;
 use crate::{LearnError, ObsNormalizer};
 
@@ -95,10 +101,18 @@ pub struct AdversaryMeta {
     pub hidden: usize,
     /// Layers.
     pub layers: usize,
+    /// Where the critic lives (an `adversary.json` written before this field reads as
+    /// `shared`, the layout of that time).
+    #[serde(default = "shared_critic")]
+    pub critic: AdversaryCritic,
     /// Input normaliser (input = state, previous action, previous perturbation).
     pub input_norm: ObsNormalizer,
     /// Environment steps trained.
     pub steps: u64,
+}
+
+fn shared_critic() -> AdversaryCritic {
+    AdversaryCritic::Shared
 }
 
 impl AdversaryMeta {
@@ -125,6 +139,9 @@ impl AdversaryMeta {
         }
         if self.corr_len == 0 {
             return Err("corr_len must be >= 1".into());
+        }
+        if self.kind == AdversaryKind::Mlp && self.critic != AdversaryCritic::Separate {
+            return Err("an mlp adversary has a critic of its own (critic: separate)".into());
         }
         if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
             return Err(format!("epsilon {} must be finite and >= 0", self.epsilon));
@@ -176,7 +193,16 @@ struct LstmLayer {
 #[derive(Debug)]
 enum Body {
     Lstm(Vec<LstmLayer>),
-    Mlp { pi: Vec<Lin>, v: Vec<Lin> },
+    Mlp(Vec<Lin>),
+}
+
+/// `x` through tanh layers.
+fn tanh_tower(layers: &[Lin], x: &Tensor) -> Result<Tensor, LearnError> {
+    let mut a = x.shallow_clone();
+    for l in layers {
+        a = l.fwd(&a)?.f_tanh()?;
+    }
+    Ok(a)
 }
 
 /// A learned adversary: networks, input normaliser and metadata.
@@ -185,6 +211,8 @@ pub struct Adversary {
     meta: AdversaryMeta,
     vs: nn::VarStore,
     body: Body,
+    /// The critic's tanh layers `v.*` (`None`: `v.out` sits on the LSTM trunk).
+    critic: Option<Vec<Lin>>,
     mean: Lin,
     v_out: Lin,
     log_std: Tensor,
@@ -225,6 +253,10 @@ impl Adversary {
             xi_dim,
             hidden: cfg.hidden,
             layers: cfg.layers,
+            critic: match cfg.kind {
+                AdversaryKind::Lstm => cfg.critic,
+                AdversaryKind::Mlp | AdversaryKind::None => AdversaryCritic::Separate,
+            },
             input_norm: ObsNormalizer::new(input_dim, 10.0)?,
             steps: 0,
         };
@@ -251,6 +283,15 @@ impl Adversary {
         let vs = nn::VarStore::new(Device::Cpu);
         let root = vs.root() / "adv";
         let (h, in_dim) = (meta.hidden, meta.input_dim());
+        let tower = |prefix: &str| -> Result<Vec<Lin>, LearnError> {
+            let p = &root / prefix;
+            (0..meta.layers)
+                .map(|l| {
+                    let i = if l == 0 { in_dim } else { h };
+                    Lin::new(&p, &(2 * l).to_string(), i, h, 2f64.sqrt())
+                })
+                .collect()
+        };
         let body = match meta.kind {
             AdversaryKind::Lstm => {
                 let bound = 1.0 / (h as f64).sqrt();
@@ -272,21 +313,11 @@ impl Adversary {
                 }
                 Body::Lstm(layers)
             }
-            AdversaryKind::Mlp | AdversaryKind::None => {
-                let mk = |prefix: &str| -> Result<Vec<Lin>, LearnError> {
-                    let p = &root / prefix;
-                    (0..meta.layers)
-                        .map(|l| {
-                            let i = if l == 0 { in_dim } else { h };
-                            Lin::new(&p, &(2 * l).to_string(), i, h, 2f64.sqrt())
-                        })
-                        .collect()
-                };
-                Body::Mlp {
-                    pi: mk("pi")?,
-                    v: mk("v")?,
-                }
-            }
+            AdversaryKind::Mlp | AdversaryKind::None => Body::Mlp(tower("pi")?),
+        };
+        let critic = match meta.critic {
+            AdversaryCritic::Separate => Some(tower("v")?),
+            AdversaryCritic::Shared => None,
         };
         let mean = Lin::new(&(&root / "pi"), "mean", h, meta.xi_dim, 0.01)?;
         let v_out = Lin::new(&(&root / "v"), "out", h, 1, 1.0)?;
@@ -297,6 +328,7 @@ impl Adversary {
         Ok(Adversary {
             vs,
             body,
+            critic,
             mean,
             v_out,
             log_std,
@@ -334,8 +366,17 @@ impl Adversary {
     fn hidden_len(&self) -> usize {
         match self.body {
             Body::Lstm(_) => self.meta.layers * 2 * self.meta.hidden,
-            Body::Mlp { .. } => 0,
+            Body::Mlp(_) => 0,
         }
+    }
+
+    /// The critic's value `[B]` of normalised inputs `x` and the top hidden state `top`.
+    fn value(&self, x: &Tensor, top: &Tensor) -> Result<Tensor, LearnError> {
+        let inp = match &self.critic {
+            Some(v) => tanh_tower(v, x)?,
+            None => top.shallow_clone(),
+        };
+        Ok(self.v_out.fwd(&inp)?.f_squeeze_dim(-1)?)
     }
 
     /// One step of the networks on normalised inputs `[B, in]`: (mean in ε units `[B, xi]`,
@@ -360,32 +401,53 @@ impl Adversary {
                     cs.push(cn);
                 }
                 let mean = self.mean.fwd(&inp)?.f_tanh()?;
-                let v = self.v_out.fwd(&inp)?.f_squeeze_dim(-1)?;
+                let v = self.value(x, &inp)?;
                 Ok((
                     mean,
                     v,
                     Some((Tensor::f_stack(&hs, 0)?, Tensor::f_stack(&cs, 0)?)),
                 ))
             }
-            (Body::Mlp { pi, v }, _) => {
-                let mut a = x.shallow_clone();
-                for l in pi {
-                    a = l.fwd(&a)?.f_tanh()?;
-                }
-                let mut b = x.shallow_clone();
-                for l in v {
-                    b = l.fwd(&b)?.f_tanh()?;
-                }
-                Ok((
-                    self.mean.fwd(&a)?.f_tanh()?,
-                    self.v_out.fwd(&b)?.f_squeeze_dim(-1)?,
-                    None,
-                ))
+            (Body::Mlp(pi), _) => {
+                let a = tanh_tower(pi, x)?;
+                Ok((self.mean.fwd(&a)?.f_tanh()?, self.value(x, &a)?, None))
             }
             (Body::Lstm(_), None) => Err(LearnError::Input(
                 "internal bug: lstm step without hidden state".into(),
             )),
         }
+    }
+
+    /// The networks over whole sequences `[S, B, in]` of normalised inputs from the hidden
+    /// state `hc` (no resets inside; libtorch's fused multi-layer LSTM, the same cell
+    /// equations as [`Adversary::step`]): (mean `[S, B, xi]`, value `[S, B]`).
+    fn sequence(&self, x: &Tensor, hc: &Hidden) -> Result<(Tensor, Tensor), LearnError> {
+        let top = match (&self.body, hc) {
+            (Body::Lstm(layers), Some((h, c))) => {
+                let params: Vec<&Tensor> = layers
+                    .iter()
+                    .flat_map(|l| [&l.w_ih, &l.w_hh, &l.b_ih, &l.b_hh])
+                    .collect();
+                let (out, _, _) = x.f_lstm(
+                    &[h, c],
+                    &params,
+                    true,
+                    layers.len() as i64,
+                    0.0,
+                    true,
+                    false,
+                    false,
+                )?;
+                out
+            }
+            (Body::Mlp(pi), _) => tanh_tower(pi, x)?,
+            (Body::Lstm(_), None) => {
+                return Err(LearnError::Input(
+                    "internal bug: lstm sequence without hidden state".into(),
+                ));
+            }
+        };
+        Ok((self.mean.fwd(&top)?.f_tanh()?, self.value(x, &top)?))
     }
 
     /// Hidden tensors from per-member flat states (`[layer][h|c][hidden]` each).
@@ -676,6 +738,8 @@ pub(crate) struct LearnerState {
     held_u: Vec<Vec<f64>>,
     pending: Vec<Option<Decision>>,
     completed: Vec<Vec<Decision>>,
+    /// Running statistics of the critic's targets (`adversary.value_norm`).
+    ret_norm: ObsNormalizer,
 }
 
 /// Statistics of one adversary update.
@@ -691,6 +755,16 @@ pub struct AdversaryStats {
     pub value_loss: f64,
     /// Mean approximate KL(old ‖ new).
     pub approx_kl: f64,
+    /// The policy's standard deviation after the update, mean over the components, in units
+    /// of ε (a collapse towards 0 or a blow-up shows here).
+    #[serde(default)]
+    pub std: f64,
+    /// Passes over the decisions run (N_adv phases × epochs; 0 when nothing was learned).
+    #[serde(default)]
+    pub epochs: usize,
+    /// Gradient steps taken (minibatches over every pass).
+    #[serde(default)]
+    pub gradient_steps: usize,
 }
 
 /// PPO settings the adversary shares with the victim.
@@ -706,6 +780,7 @@ struct PpoParams {
     minibatch: usize,
     seq_len: usize,
     n_adv: usize,
+    value_norm: bool,
 }
 
 /// An adversary being trained by PPO on vectorised environments.
@@ -724,13 +799,10 @@ struct Batch {
     input: Tensor,
     u: Tensor,
     logp: Tensor,
-    first: Tensor,
     mask: Tensor,
     hidden: Hidden,
     adv: Tensor,
     ret: Tensor,
-    s: i64,
-    b: i64,
 }
 
 impl AdversaryLearner {
@@ -763,6 +835,7 @@ impl AdversaryLearner {
                 minibatch: a.minibatch,
                 seq_len,
                 n_adv: a.n_adv,
+                value_norm: a.value_norm,
             },
             n,
             st: LearnerState {
@@ -775,12 +848,30 @@ impl AdversaryLearner {
                 held_u: vec![vec![0.0; xd]; n],
                 pending: vec![None; n],
                 completed: vec![Vec::new(); n],
+                ret_norm: ObsNormalizer::new(1, 1e9)?,
             },
             adv,
             adam,
             reward_sum: 0.0,
             reward_steps: 0,
         })
+    }
+
+    /// The critic's value in return units from its output `v` (standardised with
+    /// `value_norm`).
+    fn denorm(&self, v: f32) -> f32 {
+        if self.ppo.value_norm {
+            let n = &self.st.ret_norm;
+            (n.mean()[0] + n.std()[0] * f64::from(v)) as f32
+        } else {
+            v
+        }
+    }
+
+    /// Mean of exp(log_std), in units of ε.
+    fn std(&self) -> Result<f64, LearnError> {
+        let s = to_vec(&self.adv.log_std)?;
+        Ok(s.iter().map(|l| f64::from(l.exp())).sum::<f64>() / s.len().max(1) as f64)
     }
 
     pub(crate) fn target(&self) -> Target {
@@ -846,7 +937,10 @@ impl AdversaryLearner {
         let hc = self.adv.hidden_of(&hrows)?;
         let (mean, value, next) = tch::no_grad(|| self.adv.step(&x, &hc))?;
         let mean = to_vec(&mean)?;
-        let value = to_vec(&value)?;
+        let value: Vec<f32> = to_vec(&value)?
+            .into_iter()
+            .map(|v| self.denorm(v))
+            .collect();
         let log_std = to_vec(&self.adv.log_std)?;
         let next_rows = self.adv.rows_of(&next, b)?;
         let xd = self.adv.meta.xi_dim;
@@ -939,24 +1033,48 @@ impl AdversaryLearner {
         for (j, &i) in trunc.iter().enumerate() {
             if let Some(mut p) = self.st.pending[i].take() {
                 p.truncated = true;
-                p.boot = v[j];
+                p.boot = self.denorm(v[j]);
                 self.st.completed[i].push(p);
             }
         }
         Ok(())
     }
 
-    /// Chunks `(member, start, len)` of the completed decisions.
+    /// Chunks `(member, start, len)` of the completed decisions: at most `seq_len`
+    /// consecutive decisions of one episode (a chunk never crosses an episode start, so the
+    /// recurrent pass needs no reset inside it).
     fn chunks(&self) -> Vec<(usize, usize, usize)> {
         let s = self.ppo.seq_len;
         let mut out = Vec::new();
         for (i, c) in self.st.completed.iter().enumerate() {
             let mut k = 0;
             while k < c.len() {
-                let len = s.min(c.len() - k);
+                let mut len = 1;
+                while len < s && k + len < c.len() && !c[k + len].first {
+                    len += 1;
+                }
                 out.push((i, k, len));
                 k += len;
             }
+        }
+        out
+    }
+
+    /// Minibatches of chunk indices in `order`: whole chunks, each minibatch closed once it
+    /// holds at least `minibatch` decisions (the last one may hold fewer).
+    fn minibatches(&self, chunks: &[(usize, usize, usize)], order: &[usize]) -> Vec<Vec<usize>> {
+        let mut out = Vec::new();
+        let (mut cur, mut n) = (Vec::new(), 0);
+        for &k in order {
+            cur.push(k);
+            n += chunks[k].2;
+            if n >= self.ppo.minibatch {
+                out.push(std::mem::take(&mut cur));
+                n = 0;
+            }
+        }
+        if !cur.is_empty() {
+            out.push(cur);
         }
         out
     }
@@ -973,7 +1091,6 @@ impl AdversaryLearner {
         let mut input = vec![0f32; s * b * ind];
         let mut u = vec![0f32; s * b * xd];
         let mut logp = vec![0f32; s * b];
-        let mut first = vec![0f32; s * b];
         let mut mask = vec![0f32; s * b];
         let mut a = vec![0f32; s * b];
         let mut r = vec![0f32; s * b];
@@ -987,7 +1104,6 @@ impl AdversaryLearner {
                 input[k * ind..(k + 1) * ind].copy_from_slice(&d.input);
                 u[k * xd..(k + 1) * xd].copy_from_slice(&d.u);
                 logp[k] = d.logp;
-                first[k] = if d.first && t > 0 { 1.0 } else { 0.0 };
                 mask[k] = 1.0;
                 a[k] = adv[i][start + t] as f32;
                 r[k] = ret[i][start + t] as f32;
@@ -998,41 +1114,16 @@ impl AdversaryLearner {
             input: Tensor::from_slice(&input).f_view([s64, b64, ind as i64])?,
             u: Tensor::from_slice(&u).f_view([s64, b64, xd as i64])?,
             logp: Tensor::from_slice(&logp).f_view([s64, b64])?,
-            first: Tensor::from_slice(&first).f_view([s64, b64])?,
             mask: Tensor::from_slice(&mask).f_view([s64, b64])?,
             hidden: self.adv.hidden_of(&h0)?,
             adv: Tensor::from_slice(&a).f_view([s64, b64])?,
             ret: Tensor::from_slice(&r).f_view([s64, b64])?,
-            s: s64,
-            b: b64,
         })
     }
 
     /// Sequence forward: (mean `[S, B, xi]`, value `[S, B]`).
     fn forward_seq(&self, bt: &Batch) -> Result<(Tensor, Tensor), LearnError> {
-        let mut hc = bt
-            .hidden
-            .as_ref()
-            .map(|(h, c)| (h.shallow_clone(), c.shallow_clone()));
-        let (mut means, mut vals) = (Vec::new(), Vec::new());
-        for t in 0..bt.s {
-            if let Some((h, c)) = &hc
-                && t > 0
-            {
-                let keep = bt
-                    .first
-                    .f_get(t)?
-                    .f_neg()?
-                    .f_add_scalar(1.0)?
-                    .f_view([1, bt.b, 1])?;
-                hc = Some((h.f_mul(&keep)?, c.f_mul(&keep)?));
-            }
-            let (m, v, next) = self.adv.step(&bt.input.f_get(t)?, &hc)?;
-            means.push(m);
-            vals.push(v);
-            hc = next;
-        }
-        Ok((Tensor::f_stack(&means, 0)?, Tensor::f_stack(&vals, 0)?))
+        self.adv.sequence(&bt.input, &bt.hidden)
     }
 
     /// GAE per member over the completed decisions with `values`.
@@ -1086,10 +1177,10 @@ impl AdversaryLearner {
         self.reward_steps = 0;
         if decisions == 0 || self.ppo.n_adv == 0 {
             self.st.completed.iter_mut().for_each(Vec::clear);
+            stats.std = self.std()?;
             return Ok(stats);
         }
         let chunks = self.chunks();
-        let per_mb = (self.ppo.minibatch / self.ppo.seq_len).max(1);
         let zeros: Vec<Vec<f64>> = self
             .st
             .completed
@@ -1112,12 +1203,23 @@ impl AdversaryLearner {
                 let mut out = zeros.clone();
                 for (j, &(i, start, len)) in chunks.iter().enumerate() {
                     for t in 0..len {
-                        out[i][start + t] = f64::from(v[t * chunks.len() + j]);
+                        out[i][start + t] = f64::from(self.denorm(v[t * chunks.len() + j]));
                     }
                 }
                 out
             };
-            let (mut advs, rets) = self.gae(&values);
+            let (mut advs, mut rets) = self.gae(&values);
+            if self.ppo.value_norm {
+                // The targets' scale from the returns of this rollout on (first phase only),
+                // then the critic learns them standardised.
+                if phase == 0 {
+                    for r in rets.iter().flatten() {
+                        self.st.ret_norm.update(&[*r])?;
+                    }
+                }
+                let (m, sd) = (self.st.ret_norm.mean()[0], self.st.ret_norm.std()[0]);
+                rets.iter_mut().flatten().for_each(|r| *r = (*r - m) / sd);
+            }
             let all: Vec<f64> = advs.iter().flatten().copied().collect();
             let mean = all.iter().sum::<f64>() / all.len() as f64;
             let std =
@@ -1127,8 +1229,9 @@ impl AdversaryLearner {
                 .for_each(|a| *a = (*a - mean) / (std + 1e-8));
             let mut order: Vec<usize> = (0..chunks.len()).collect();
             for _ in 0..self.ppo.epochs {
+                stats.epochs += 1;
                 order.shuffle(&mut self.st.rng);
-                for mb in order.chunks(per_mb) {
+                for mb in self.minibatches(&chunks, &order) {
                     let sel: Vec<(usize, usize, usize)> = mb.iter().map(|&k| chunks[k]).collect();
                     let bt = self.batch(&sel, &advs, &rets)?;
                     let (mean_u, v) = self.forward_seq(&bt)?;
@@ -1165,6 +1268,8 @@ impl AdversaryLearner {
         stats.policy_loss = pl / count;
         stats.value_loss = vl / count;
         stats.approx_kl = kl / count;
+        stats.gradient_steps = count as usize;
+        stats.std = self.std()?;
         self.st.completed.iter_mut().for_each(Vec::clear);
         Ok(stats)
     }
@@ -1333,7 +1438,13 @@ pub fn train_adversary_with(
     Ok(learner.into_adversary())
 }
 
-/// [`train_adversary_with`] against a frozen policy (its deterministic action, `act`).
+/// The seed mix of the victim's deployment noise while an adversary trains against it.
+pub const VICTIM_NOISE_SEED: u64 = 0x71c7_1a5e;
+
+/// [`train_adversary_with`] against a frozen policy as deployed
+/// ([`FrozenPolicy::deployed`](radar_policy_runtime::FrozenPolicy::deployed): a smoothed
+/// `rs_rl` policy acts with its smoothing, its noise seeded from `seed ^`
+/// [`VICTIM_NOISE_SEED`]), so the attack learns against what it will be scored against.
 pub fn train_adversary(
     victim: &radar_policy_runtime::FrozenPolicy,
     env_params: &EnvParams,
@@ -1341,8 +1452,9 @@ pub fn train_adversary(
     steps: u64,
     seed: u64,
 ) -> Result<Adversary, LearnError> {
+    let mut actor = victim.deployed(seed ^ VICTIM_NOISE_SEED);
     train_adversary_with(
-        |o, a| victim.act(o, a).map_err(|e| e.to_string()),
+        |o, a| actor.act(o, a).map_err(|e| e.to_string()),
         env_params,
         cfg,
         steps,

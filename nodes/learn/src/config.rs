@@ -245,12 +245,46 @@ pub struct AdversaryConfig {
     pub lr: f64,
     /// Adversary PPO phases per policy update (N_adv). Default 2.
     pub n_adv: usize,
-    /// Epochs per adversary PPO phase.
+    /// Epochs per adversary PPO phase. Default 10 (Table 2: the policy's).
     pub epochs: usize,
-    /// Adversary minibatch, in decisions (lstm: rounded to whole chunks).
+    /// Adversary minibatch, in decisions (one decision = one sample, as for the policy; lstm:
+    /// rounded to whole chunks of `seq_len`). Default 64 (Table 2).
     pub minibatch: usize,
     /// Initial log std of the adversary, in units of ε.
     pub init_log_std: f64,
+    /// The adversary's critic: `separate` (a `layers`×`hidden` tanh MLP of its own on the
+    /// adversary's input, as the paper's §4.3) or `shared` (a value head on the LSTM trunk;
+    /// `mlp` adversaries always have a critic of their own).
+    pub critic: AdversaryCritic,
+    /// Normalise the critic's targets by the running mean and std of the returns it has seen
+    /// (the critic predicts standardised returns). A decision's return sums up to L steps of
+    /// −r + κc, so its magnitude reaches tens; at lr 3e-4 an unnormalised critic takes most of a
+    /// short training to reach that scale, and until then the advantages carry little signal.
+    /// Default true.
+    pub value_norm: bool,
+}
+
+/// Where a learned adversary's critic lives (`adversary.critic`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdversaryCritic {
+    /// A value network of its own, `v.{0,2,…}` tanh layers and `v.out`, on the adversary's
+    /// input (true state, previous action, previous perturbation: the plant's Markov state,
+    /// so the value needs no memory). Default.
+    #[default]
+    Separate,
+    /// A value head `v.out` on the LSTM's top hidden state (the layout of adversaries saved
+    /// before the critic became separate; an `adversary.json` without `critic` reads as this).
+    Shared,
+}
+
+impl fmt::Display for AdversaryCritic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            AdversaryCritic::Separate => "separate",
+            AdversaryCritic::Shared => "shared",
+        })
+    }
 }
 
 impl Default for AdversaryConfig {
@@ -267,9 +301,11 @@ impl Default for AdversaryConfig {
             seq_len: 16,
             lr: 3e-4,
             n_adv: 2,
-            epochs: 2,
-            minibatch: 1024,
+            epochs: 10,
+            minibatch: 64,
             init_log_std: -0.5,
+            critic: AdversaryCritic::Separate,
+            value_norm: true,
         }
     }
 }

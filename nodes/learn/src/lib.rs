@@ -77,8 +77,8 @@ pub mod train;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
 pub use adversary::{
-    Adversary, AdversaryMeta, AdversaryState, AdversaryStats, evaluate_under_adversary,
-    train_adversary, train_adversary_with,
+    Adversary, AdversaryMeta, AdversaryState, AdversaryStats, VICTIM_NOISE_SEED,
+    evaluate_under_adversary, train_adversary, train_adversary_with,
 };
 pub use error::LearnError;
 pub use export::{ExportInfo, export_policy, freeze, frozen_parts};

@@ -119,6 +119,10 @@ pub struct UpdateStats {
     pub episodes: usize,
     /// β after the dual update.
     pub beta: f64,
+    /// Ĵc, the cost estimate the dual step used: the mean cost of the episodes that ended in
+    /// this rollout, else the rollout's per-step cost rate × the horizon.
+    #[serde(default)]
+    pub jc: f64,
     /// Mean clipped-surrogate loss (`cpo`: minus the reward-surrogate gain of its step).
     pub policy_loss: f64,
     /// Mean value loss.
@@ -779,6 +783,7 @@ impl Trainer {
             mean_cost,
             episodes: ro.finished.len(),
             beta: self.beta,
+            jc,
             policy_loss: pl / count,
             value_loss: vl / count,
             cost_value_loss: cl / count,
@@ -876,6 +881,7 @@ impl Trainer {
             mean_cost,
             episodes: ro.finished.len(),
             beta: self.beta,
+            jc: mean_cost,
             policy_loss: -step.reward_surrogate_change,
             value_loss: vl / count,
             cost_value_loss: cl / count,

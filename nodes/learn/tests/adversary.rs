@@ -410,15 +410,16 @@ fn radar_grid_checkpoint_loads_and_continues() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// SPEC §4's claim behind the time-correlated threat model: against the same fixed lane
-/// controller and with the same bound and correlation length (actuator, ε = 0.1, L = 10), a
-/// trained `lstm` adversary lowers the return more than Ornstein–Uhlenbeck noise does.
+/// SPEC §4's claim behind the time-correlated threat model, with the adversary exactly as
+/// the methods train it (Table 2: 10 epochs, minibatch 64, its own critic; lstm 2×128, 8
+/// environments, 2 048 steps per update) and a small budget of 40 updates: against the same
+/// fixed lane controller, with the same bound and correlation length (actuator, ε = 0.1,
+/// L = 10), the trained `lstm` adversary lowers the return more than Ornstein–Uhlenbeck noise
+/// does. `scripts/bench-attacks` has the full comparison at the protocol budget.
 #[test]
-fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
+fn a_default_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
     use radar_attacks::{AttackKind, AttackSpec, evaluate};
-    let mut cfg = small(Method::Radar, 1);
-    cfg.adversary.lr = 1e-3;
-    cfg.adversary.epochs = 4;
+    let mut cfg = TrainConfig::for_method(Method::Radar);
     cfg.adversary.corr_len = 10;
     let ctl = LaneLinear::default();
     let victim = |o: &[f64], a: &mut [f64]| -> Result<(), String> {
@@ -426,7 +427,7 @@ fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
         Ok(())
     };
     let env = EnvParams::defaults(EnvKind::LaneKeeping);
-    let adv = train_adversary_with(victim, &env, &cfg, 40 * 512, 3).unwrap();
+    let adv = train_adversary_with(victim, &env, &cfg, 40 * 2048, 3).unwrap();
     assert_eq!(adv.meta().corr_len, 10);
     let learned = lane_return(Some(&adv), 10, 77);
     let spec = AttackSpec {
@@ -446,4 +447,104 @@ fn a_trained_lstm_adversary_hurts_more_than_ou_noise_of_the_same_bound() {
         "lstm (L = 10) {learned} should be well below ou (L = 10) {}",
         ou.return_mean
     );
+}
+
+/// One `radar` update with the defaults runs the Table 2 adversary: N_adv = 2 phases of 10
+/// epochs (counted), minibatches of 64 decisions, and a critic with parameters of its own.
+#[test]
+fn a_radar_update_runs_the_table_2_adversary_with_a_critic_of_its_own() {
+    let cfg = TrainConfig {
+        total_steps: 2048,
+        ..TrainConfig::for_method(Method::Radar)
+    };
+    let a = &cfg.adversary;
+    assert_eq!((a.n_adv, a.epochs, a.minibatch, a.lr), (2, 10, 64, 3e-4));
+    assert_eq!((a.kappa, a.hidden, a.layers), (0.5, 128, 2));
+    let mut t = Trainer::new(cfg, EnvParams::defaults(EnvKind::LaneKeeping), 1).unwrap();
+    let s = t.update().unwrap();
+    assert_eq!(s.adversary.epochs, 2 * 10);
+    // A minibatch is whole chunks (at most seq_len = 16 decisions each), closed at >= 64.
+    let d = s.adversary.decisions;
+    assert!(
+        s.adversary.gradient_steps >= 20 * (d / (64 + 15))
+            && s.adversary.gradient_steps <= 20 * d.div_ceil(64),
+        "{} gradient steps for {} decisions",
+        s.adversary.gradient_steps,
+        s.adversary.decisions
+    );
+    assert!(s.adversary.std > 0.0 && s.adversary.std.is_finite());
+    let dir = tmp("critic");
+    t.save_adversary(&dir).unwrap();
+    let named = tch::Tensor::read_safetensors(dir.join("adversary.safetensors")).unwrap();
+    let shape = |n: &str| {
+        named
+            .iter()
+            .find(|(k, _)| k == n)
+            .map(|(_, t)| t.size())
+            .unwrap_or_else(|| panic!("no tensor {n}"))
+    };
+    let input = (6 + 1 + 1) as i64;
+    assert_eq!(shape("adv.v.0.weight"), vec![128, input]);
+    assert_eq!(shape("adv.v.2.weight"), vec![128, 128]);
+    assert_eq!(shape("adv.v.out.weight"), vec![1, 128]);
+    assert_eq!(shape("adv.lstm.0.w_ih"), vec![4 * 128, input]);
+    let text = std::fs::read_to_string(dir.join("adversary.json")).unwrap();
+    assert!(text.contains("\"critic\": \"separate\""), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// An attack that learns trains against the policy as deployed: a fresh adversary of a
+/// smoothed `rs_rl` policy is the one trained against its smoothed actor (seeded as
+/// `train_adversary` seeds it), not the one trained against the unsmoothed base policy.
+#[test]
+fn a_fresh_adversary_of_an_rs_rl_policy_trains_against_the_smoothed_actor() {
+    let mut cfg = small(Method::RsRl, 512);
+    cfg.smoothing.samples = 8;
+    let t = train(&cfg, EnvKind::LaneKeeping, 2);
+    let (meta, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
+    assert!(meta.smoothing.is_some());
+    let policy = radar_policy_runtime::FrozenPolicy::from_parts(meta, &tensors).unwrap();
+    let params = EnvParams::defaults(EnvKind::LaneKeeping);
+    let adv_cfg = small(Method::Radar, 1);
+    let seed = 5;
+    let bytes = |a: &Adversary| {
+        let dir = tmp(&format!("rs-{}", a.meta().steps));
+        a.save(&dir).unwrap();
+        let b = std::fs::read(dir.join("adversary.safetensors")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        b
+    };
+    let fresh = radar_learn::train_adversary(&policy, &params, &adv_cfg, 1024, seed).unwrap();
+    let mut actor = policy.deployed(seed ^ radar_learn::VICTIM_NOISE_SEED);
+    let mut smoothed_actions = 0usize;
+    let smoothed = train_adversary_with(
+        |o, a| {
+            let mut plain = vec![0.0; a.len()];
+            policy.act(o, &mut plain).map_err(|e| e.to_string())?;
+            actor.act(o, a).map_err(|e| e.to_string())?;
+            if plain != a {
+                smoothed_actions += 1;
+            }
+            Ok(())
+        },
+        &params,
+        &adv_cfg,
+        1024,
+        seed,
+    )
+    .unwrap();
+    let base = train_adversary_with(
+        |o, a| policy.act(o, a).map_err(|e| e.to_string()),
+        &params,
+        &adv_cfg,
+        1024,
+        seed,
+    )
+    .unwrap();
+    assert!(
+        smoothed_actions > 0,
+        "the smoothed actor differs from the base policy"
+    );
+    assert_eq!(bytes(&fresh), bytes(&smoothed));
+    assert_ne!(bytes(&fresh), bytes(&base));
 }

@@ -79,7 +79,7 @@ mod write;
 pub use error::{ActError, PolicyError};
 pub use grad::{GradScratch, Head};
 pub use noise::{NoiseSource, ZeroNoise, deployment_noise};
-pub use policy::{FrozenPolicy, Scratch, parse_meta};
+pub use policy::{DeployedActor, FrozenPolicy, Scratch, parse_meta};
 pub use spec::{
     Activation, FORMAT, JSON_FILE, LayerSpec, ObsNorm, PolicyMeta, Smoothing, WEIGHTS_FILE,
 };

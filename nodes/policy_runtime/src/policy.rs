@@ -463,6 +463,17 @@ impl FrozenPolicy {
         Ok(out)
     }
 
+    /// The policy as deployed on one stream of steps seeded with `seed`: its
+    /// [`act_deployed`](Self::act_deployed) with the [`deployment_noise`](crate::deployment_noise)
+    /// of `seed` (drawn only by a smoothed policy). What an attack that learns is trained
+    /// against, and what evaluations act with.
+    pub fn deployed(&self, seed: u64) -> DeployedActor<'_> {
+        DeployedActor {
+            policy: self,
+            noise: crate::deployment_noise(seed),
+        }
+    }
+
     /// The deployed action: [`act_smoothed`](Self::act_smoothed) with the policy's own
     /// `smoothing` when set, else [`act`](Self::act) (and `noise` is not used).
     pub fn act_deployed<N: NoiseSource + ?Sized>(
@@ -615,5 +626,24 @@ fn affine(layer: &Dense, x: &[f32], y: &mut [f32], nonzero: &mut Vec<(usize, f32
         for (yi, a) in y.iter_mut().zip(col(j)) {
             *yi += a * xj;
         }
+    }
+}
+
+/// A frozen policy acting as deployed, with its own noise stream ([`FrozenPolicy::deployed`]).
+#[derive(Debug)]
+pub struct DeployedActor<'a> {
+    policy: &'a FrozenPolicy,
+    noise: rand_chacha::ChaCha8Rng,
+}
+
+impl DeployedActor<'_> {
+    /// The deployed action at `obs` into `out` (a smoothed policy draws its noise).
+    pub fn act(&mut self, obs: &[f64], out: &mut [f64]) -> Result<(), ActError> {
+        self.policy.act_deployed(obs, &mut self.noise, out)
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &FrozenPolicy {
+        self.policy
     }
 }
