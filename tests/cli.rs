@@ -309,6 +309,26 @@ fn train_writes_policy_summary_and_checkpoint_and_refuses_to_overwrite() {
     ] {
         assert!(out.join(f).exists(), "missing {f}");
     }
+    let csv = std::fs::read_to_string(out.join("training.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    for col in [
+        "mean_return",
+        "mean_cost",
+        "beta",
+        "jc",
+        "adversary_mean_reward",
+        "adversary_std",
+    ] {
+        assert!(
+            header.contains(&col),
+            "training.csv lacks {col}: {header:?}"
+        );
+    }
+    assert!(
+        csv.lines()
+            .skip(1)
+            .all(|l| l.split(',').count() == header.len())
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for key in [
@@ -592,4 +612,44 @@ fn attack_train_then_eval_with_the_learned_adversary() {
         1,
         "epsilon = -1",
     );
+}
+
+/// `radar policy builtin` writes the built-in controllers as frozen policies that any tool
+/// takes: evaluated nominally they score what the controllers score (lane ≈ 199.5 of 200,
+/// grid ≈ 232 at zero cost), and an existing policy is never overwritten.
+#[test]
+fn policy_builtin_writes_the_controllers_as_frozen_policies() {
+    for (env, floor) in [("lane_keeping", 199.0), ("voltage_control", 225.0)] {
+        let dir = tmp(&format!("builtin-{env}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let d = dir.to_str().unwrap();
+        let o = radar(&["policy", "builtin", "--env", env, "--out", d]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let json = dir.join("eval.json");
+        let o = radar(&[
+            "eval",
+            "--policy",
+            d,
+            "--attack",
+            "none",
+            "--episodes",
+            "3",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let ret = r["summary"]["return_mean"].as_f64().unwrap();
+        assert!(ret > floor, "{env}: built-in policy returns {ret}");
+        assert_eq!(r["summary"]["cost_mean"].as_f64().unwrap(), 0.0, "{env}");
+        let o = radar(&["policy", "builtin", "--env", env, "--out", d]);
+        assert!(!o.status.success());
+        assert!(
+            stderr(&o).contains("already holds a policy"),
+            "{}",
+            stderr(&o)
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -41,6 +41,12 @@ fn the_demo_trains_attacks_records_and_reports() {
         report.contains("radar launch --env lane_keeping"),
         "{report}"
     );
+    // What each policy lost, and to which attack (the learned one or `bias`).
+    assert!(report.contains("under `bias`"), "{report}");
+    for m in ["ppo", "radar"] {
+        assert!(report.contains(&format!("- **{m}** lost ")), "{report}");
+    }
+    assert!(report.contains("radar eval --policy"), "{report}");
     let png = std::fs::read(out.join("lateral.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     assert!(text.contains("radar bag info"), "{text}");

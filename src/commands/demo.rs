@@ -29,8 +29,9 @@ pub struct DemoArgs {
     /// Training steps of each policy (full demo).
     #[arg(long, default_value_t = 50_000)]
     steps: u64,
-    /// Training steps of each LSTM adversary (full demo).
-    #[arg(long, default_value_t = 20_000)]
+    /// Training steps of each LSTM adversary (full demo): enough for the Table 2 adversary to
+    /// beat `bias` on the demo's policies.
+    #[arg(long, default_value_t = 100_000)]
     adversary_steps: u64,
     /// Episodes per evaluation (per benchmark and attack with --builtin).
     #[arg(long, default_value_t = 5)]
