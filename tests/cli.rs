@@ -640,9 +640,10 @@ fn policy_builtin_writes_the_controllers_as_frozen_policies() {
         assert!(o.status.success(), "{}", stderr(&o));
         let r: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        let ret = r["summary"]["return_mean"].as_f64().unwrap();
+        let s = r.get("summary").unwrap_or(&r);
+        let ret = s["return_mean"].as_f64().unwrap();
         assert!(ret > floor, "{env}: built-in policy returns {ret}");
-        assert_eq!(r["summary"]["cost_mean"].as_f64().unwrap(), 0.0, "{env}");
+        assert_eq!(s["cost_mean"].as_f64().unwrap(), 0.0, "{env}");
         let o = radar(&["policy", "builtin", "--env", env, "--out", d]);
         assert!(!o.status.success());
         assert!(

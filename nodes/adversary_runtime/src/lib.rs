@@ -154,7 +154,8 @@ pub struct AdversaryMeta {
     /// Layers.
     pub layers: usize,
     /// `separate` (the critic `adv.v.*` is a tanh MLP of its own) or `shared` (`adv.v.out`
-    /// on the LSTM trunk; files written before this field existed read as `shared`).
+    /// on the LSTM trunk; files written before this field existed read as `shared`). An `mlp`
+    /// adversary always has a critic of its own, whatever this says.
     #[serde(default = "shared_critic")]
     pub critic: String,
     /// Input normaliser (input = state, previous action, previous perturbation).
@@ -170,7 +171,7 @@ fn shared_critic() -> String {
 impl AdversaryMeta {
     /// True when the critic is a network of its own (`adv.v.{2l}` layers).
     pub fn separate_critic(&self) -> bool {
-        self.critic == "separate"
+        self.kind == LearnedKind::Mlp || self.critic == "separate"
     }
 
     /// Input length: state + action + perturbation.
@@ -217,14 +218,11 @@ impl AdversaryMeta {
         if self.corr_len == 0 {
             return Err("corr_len = 0: must be >= 1 (steps)".into());
         }
-        match (self.kind, self.critic.as_str()) {
-            (_, "separate") | (LearnedKind::Lstm, "shared") => {}
-            (LearnedKind::Mlp, "shared") => {
-                return Err("critic = shared: an mlp adversary has a critic of its own".into());
-            }
-            (_, other) => {
-                return Err(format!("critic = `{other}`: expected separate or shared"));
-            }
+        if !matches!(self.critic.as_str(), "separate" | "shared") {
+            return Err(format!(
+                "critic = `{}`: expected separate or shared",
+                self.critic
+            ));
         }
         if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
             return Err(format!(

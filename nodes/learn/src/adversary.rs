@@ -140,9 +140,6 @@ impl AdversaryMeta {
         if self.corr_len == 0 {
             return Err("corr_len must be >= 1".into());
         }
-        if self.kind == AdversaryKind::Mlp && self.critic != AdversaryCritic::Separate {
-            return Err("an mlp adversary has a critic of its own (critic: separate)".into());
-        }
         if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
             return Err(format!("epsilon {} must be finite and >= 0", self.epsilon));
         }
@@ -541,9 +538,13 @@ impl Adversary {
         let dir = dir.as_ref();
         let jp = dir.join("adversary.json");
         let text = std::fs::read(&jp).map_err(|e| io_err(&jp, e))?;
-        let meta: AdversaryMeta = serde_json::from_slice(&text).map_err(|e| {
+        let mut meta: AdversaryMeta = serde_json::from_slice(&text).map_err(|e| {
             LearnError::Input(format!("{}: not an adversary file: {e}", jp.display()))
         })?;
+        // An mlp adversary always had a critic of its own (files without the field included).
+        if meta.kind == AdversaryKind::Mlp {
+            meta.critic = AdversaryCritic::Separate;
+        }
         meta.check()
             .map_err(|e| LearnError::Input(format!("{}: {e}", jp.display())))?;
         let adv = Self::build(meta, spec, 0.0, 0)
