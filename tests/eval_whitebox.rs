@@ -11,9 +11,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::{assert_clean_failure, fresh, radar, stderr, train_tiny_policy};
-use radar_policy_runtime::{
-    Activation, FORMAT, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap, save,
-};
+use radar_policy_runtime::{Activation, Tensor, TensorMap, linear_policy, save};
 
 fn put(t: &mut TensorMap, name: &str, rows: usize, cols: usize, w: Vec<f32>, b: Vec<f32>) {
     t.insert(
@@ -27,8 +25,16 @@ fn put(t: &mut TensorMap, name: &str, rows: usize, cols: usize, w: Vec<f32>, b: 
 /// nominally) with a value network V = 150 − 20|e_y| − 100|e_ψ|, written as a frozen policy.
 fn fixed_victim(name: &str) -> PathBuf {
     let dir = fresh(name);
-    let mut t = TensorMap::new();
-    put(&mut t, "pi.mean", 1, 3, vec![-0.08, -1.0, 0.0], vec![0.0]);
+    let (mut meta, mut t) = linear_policy(
+        "lane_keeping",
+        "linear",
+        Tensor::new(vec![1, 3], vec![-0.08, -1.0, 0.0]).unwrap(),
+        vec![0.0],
+        Activation::Identity,
+        100.0,
+        (&[-0.5], &[0.5]),
+    );
+    meta.commit = "0".into();
     t.insert("pi.log_std".into(), Tensor::vector(vec![0.1f32.ln()]));
     let abs = vec![1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0];
     put(&mut t, "v.0", 4, 3, abs, vec![0.0; 4]);
@@ -40,31 +46,6 @@ fn fixed_victim(name: &str) -> PathBuf {
         vec![-20.0, -20.0, -100.0, -100.0],
         vec![150.0],
     );
-    let meta = PolicyMeta {
-        format: FORMAT.into(),
-        env: "lane_keeping".into(),
-        method: "linear".into(),
-        obs_dim: 3,
-        act_dim: 1,
-        obs_norm: ObsNorm {
-            mean: vec![0.0; 3],
-            std: vec![1.0; 3],
-            clip: 100.0,
-        },
-        action_low: vec![-0.5],
-        action_high: vec![0.5],
-        layers: vec![LayerSpec {
-            weight: "pi.mean.weight".into(),
-            bias: "pi.mean.bias".into(),
-            activation: Activation::Identity,
-        }],
-        smoothing: None,
-        seed: 0,
-        steps: 0,
-        config: serde_json::json!({}),
-        commit: "0".into(),
-        metrics: serde_json::json!({}),
-    };
     save(&dir, &meta, &t).unwrap();
     dir
 }

@@ -109,7 +109,7 @@ pub fn builtin_policy(
     radar_policy_runtime::PolicyMeta,
     radar_policy_runtime::TensorMap,
 )> {
-    use radar_policy_runtime::{Activation, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap};
+    use radar_policy_runtime::{Activation, Tensor, linear_policy};
     let spec = EnvParams::defaults(env).make(true).spec().clone();
     let (od, ad) = (spec.obs_dim, spec.act_dim);
     let mut w = vec![0f32; ad * od];
@@ -139,34 +139,17 @@ pub fn builtin_policy(
             )
         }
     };
-    let mut tensors = TensorMap::new();
-    tensors.insert("pi.mean.weight".into(), Tensor::new(vec![ad, od], w)?);
-    tensors.insert("pi.mean.bias".into(), Tensor::new(vec![ad], b)?);
-    let meta = PolicyMeta {
-        format: radar_policy_runtime::FORMAT.into(),
-        env: env.to_string(),
-        method: method.into(),
-        obs_dim: od,
-        act_dim: ad,
-        obs_norm: ObsNorm {
-            mean: vec![0.0; od],
-            std: vec![1.0; od],
-            clip: 1e9,
-        },
-        action_low: spec.action_low.clone(),
-        action_high: spec.action_high.clone(),
-        layers: vec![LayerSpec {
-            weight: "pi.mean.weight".into(),
-            bias: "pi.mean.bias".into(),
-            activation: Activation::Identity,
-        }],
-        smoothing: None,
-        seed: 0,
-        steps: 0,
-        config: law,
-        commit: COMMIT.to_string(),
-        metrics: serde_json::json!({}),
-    };
+    let (mut meta, tensors) = linear_policy(
+        env.as_str(),
+        method,
+        Tensor::new(vec![ad, od], w)?,
+        b,
+        Activation::Identity,
+        1e9,
+        (&spec.action_low, &spec.action_high),
+    );
+    meta.config = law;
+    meta.commit = COMMIT.to_string();
     Ok((meta, tensors))
 }
 

@@ -712,46 +712,24 @@ fn launch_inner(
 /// Writes a small deterministic tanh-linear policy for benchmark `spec` into `dir` (tests and
 /// demos without a trained policy); returns the path of its `policy.json`.
 pub fn write_linear_policy(dir: &Path, spec: &EnvSpec, seed: u64) -> Result<PathBuf, LaunchError> {
-    use radar_policy_runtime::{
-        Activation, FORMAT, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap,
-    };
+    use radar_policy_runtime::{Activation, Tensor, linear_policy};
     use rand::Rng;
     let mut rng = EnvRng::seed_from_u64(seed);
     let (o, a) = (spec.obs_dim, spec.act_dim);
     let w: Vec<f32> = (0..o * a)
         .map(|_| (rng.random::<f32>() - 0.5) * 0.4)
         .collect();
-    let mut t = TensorMap::new();
-    t.insert(
-        "pi.mean.weight".into(),
-        Tensor::new(vec![a, o], w).map_err(|e| LaunchError::Io(format!("{e:?}")))?,
+    let w = Tensor::new(vec![a, o], w).map_err(|e| LaunchError::Io(format!("{e:?}")))?;
+    let (mut meta, t) = linear_policy(
+        spec.kind.as_str(),
+        "linear_test",
+        w,
+        vec![0.0; a],
+        Activation::Tanh,
+        10.0,
+        (&spec.action_low, &spec.action_high),
     );
-    t.insert("pi.mean.bias".into(), Tensor::vector(vec![0.0; a]));
-    let meta = PolicyMeta {
-        format: FORMAT.into(),
-        env: spec.kind.as_str().into(),
-        method: "linear_test".into(),
-        obs_dim: o,
-        act_dim: a,
-        obs_norm: ObsNorm {
-            mean: vec![0.0; o],
-            std: vec![1.0; o],
-            clip: 10.0,
-        },
-        action_low: spec.action_low.clone(),
-        action_high: spec.action_high.clone(),
-        layers: vec![LayerSpec {
-            weight: "pi.mean.weight".into(),
-            bias: "pi.mean.bias".into(),
-            activation: Activation::Tanh,
-        }],
-        smoothing: None,
-        seed,
-        steps: 0,
-        config: serde_json::json!({}),
-        commit: String::new(),
-        metrics: serde_json::json!({}),
-    };
+    meta.seed = seed;
     let saved =
         radar_policy_runtime::save(dir, &meta, &t).map_err(|e| LaunchError::Io(e.to_string()))?;
     Ok(saved.json)

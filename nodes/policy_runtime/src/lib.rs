@@ -84,7 +84,7 @@ pub use spec::{
     Activation, FORMAT, JSON_FILE, LayerSpec, ObsNorm, PolicyMeta, Smoothing, WEIGHTS_FILE,
 };
 pub use tensor::{ShapeMismatch, Tensor, TensorMap};
-pub use write::{SavedPolicy, json_bytes, safetensors_bytes, save};
+pub use write::{SavedPolicy, json_bytes, linear_policy, safetensors_bytes, save};
 
 #[cfg(test)]
 mod tests;

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::spec::{JSON_FILE, PolicyMeta, WEIGHTS_FILE};
-use crate::tensor::TensorMap;
+use crate::spec::{Activation, FORMAT, JSON_FILE, LayerSpec, ObsNorm, PolicyMeta, WEIGHTS_FILE};
+use crate::tensor::{Tensor, TensorMap};
 use crate::{FrozenPolicy, PolicyError};
 
 /// The two files [`save`] wrote.
@@ -88,4 +88,53 @@ pub fn save(
     write_atomic(&saved.weights, &weights)?;
     write_atomic(&saved.json, &json)?;
     Ok(saved)
+}
+
+/// A one-layer policy `activation(W·obs + b)` on the raw observation (normaliser mean 0, std 1,
+/// clip `clip`), its output clipped to `action_range` as every frozen policy's is: `weight` is
+/// `[act_dim, obs_dim]`, stored as `pi.mean.weight` / `pi.mean.bias`. For the built-in
+/// controllers and test fixtures; the provenance fields (seed, steps, config, commit,
+/// metrics) are left empty for the caller to fill. [`save`] validates the result.
+pub fn linear_policy(
+    env: &str,
+    method: &str,
+    weight: Tensor,
+    bias: Vec<f32>,
+    activation: Activation,
+    clip: f64,
+    action_range: (&[f64], &[f64]),
+) -> (PolicyMeta, TensorMap) {
+    let (act_dim, obs_dim) = match weight.shape() {
+        [a, o] => (*a, *o),
+        _ => (0, 0),
+    };
+    let mut tensors = TensorMap::new();
+    tensors.insert("pi.mean.weight".into(), weight);
+    tensors.insert("pi.mean.bias".into(), Tensor::vector(bias));
+    let meta = PolicyMeta {
+        format: FORMAT.into(),
+        env: env.into(),
+        method: method.into(),
+        obs_dim,
+        act_dim,
+        obs_norm: ObsNorm {
+            mean: vec![0.0; obs_dim],
+            std: vec![1.0; obs_dim],
+            clip,
+        },
+        action_low: action_range.0.to_vec(),
+        action_high: action_range.1.to_vec(),
+        layers: vec![LayerSpec {
+            weight: "pi.mean.weight".into(),
+            bias: "pi.mean.bias".into(),
+            activation,
+        }],
+        smoothing: None,
+        seed: 0,
+        steps: 0,
+        config: serde_json::json!({}),
+        commit: String::new(),
+        metrics: serde_json::json!({}),
+    };
+    (meta, tensors)
 }
