@@ -116,6 +116,12 @@ fn shared_critic() -> AdversaryCritic {
 }
 
 impl AdversaryMeta {
+    /// True when the critic is a network of its own: always for `mlp` (files without the
+    /// `critic` field included), by `critic` for `lstm`.
+    pub fn separate_critic(&self) -> bool {
+        self.kind == AdversaryKind::Mlp || self.critic == AdversaryCritic::Separate
+    }
+
     /// Input length: state + action + perturbation.
     pub fn input_dim(&self) -> usize {
         self.state_dim + self.act_dim + self.xi_dim
@@ -312,9 +318,10 @@ impl Adversary {
             }
             AdversaryKind::Mlp | AdversaryKind::None => Body::Mlp(tower("pi")?),
         };
-        let critic = match meta.critic {
-            AdversaryCritic::Separate => Some(tower("v")?),
-            AdversaryCritic::Shared => None,
+        let critic = if meta.separate_critic() {
+            Some(tower("v")?)
+        } else {
+            None
         };
         let mean = Lin::new(&(&root / "pi"), "mean", h, meta.xi_dim, 0.01)?;
         let v_out = Lin::new(&(&root / "v"), "out", h, 1, 1.0)?;
@@ -538,13 +545,9 @@ impl Adversary {
         let dir = dir.as_ref();
         let jp = dir.join("adversary.json");
         let text = std::fs::read(&jp).map_err(|e| io_err(&jp, e))?;
-        let mut meta: AdversaryMeta = serde_json::from_slice(&text).map_err(|e| {
+        let meta: AdversaryMeta = serde_json::from_slice(&text).map_err(|e| {
             LearnError::Input(format!("{}: not an adversary file: {e}", jp.display()))
         })?;
-        // An mlp adversary always had a critic of its own (files without the field included).
-        if meta.kind == AdversaryKind::Mlp {
-            meta.critic = AdversaryCritic::Separate;
-        }
         meta.check()
             .map_err(|e| LearnError::Input(format!("{}: {e}", jp.display())))?;
         let adv = Self::build(meta, spec, 0.0, 0)
@@ -618,6 +621,12 @@ fn copy_vars(
 
 fn io_err(path: &Path, e: std::io::Error) -> LearnError {
     LearnError::Input(format!("{}: {e}", path.display()))
+}
+
+/// A critic output in return units, `mean + std · v` for the `(mean, std)` of
+/// `AdversaryLearner::ret_scale`.
+fn in_return_units((mean, std): (f64, f64), v: f32) -> f32 {
+    (mean + std * f64::from(v)) as f32
 }
 
 fn to_vec(t: &Tensor) -> Result<Vec<f32>, LearnError> {
@@ -858,14 +867,14 @@ impl AdversaryLearner {
         })
     }
 
-    /// The critic's value in return units from its output `v` (standardised with
-    /// `value_norm`).
-    fn denorm(&self, v: f32) -> f32 {
+    /// `(mean, std)` of the critic's standardised targets: a value in return units is
+    /// `mean + std · output` (`(0, 1)` without `value_norm`).
+    fn ret_scale(&self) -> (f64, f64) {
         if self.ppo.value_norm {
             let n = &self.st.ret_norm;
-            (n.mean()[0] + n.std()[0] * f64::from(v)) as f32
+            (n.mean()[0], n.std()[0])
         } else {
-            v
+            (0.0, 1.0)
         }
     }
 
@@ -938,9 +947,10 @@ impl AdversaryLearner {
         let hc = self.adv.hidden_of(&hrows)?;
         let (mean, value, next) = tch::no_grad(|| self.adv.step(&x, &hc))?;
         let mean = to_vec(&mean)?;
+        let scale = self.ret_scale();
         let value: Vec<f32> = to_vec(&value)?
             .into_iter()
-            .map(|v| self.denorm(v))
+            .map(|v| in_return_units(scale, v))
             .collect();
         let log_std = to_vec(&self.adv.log_std)?;
         let next_rows = self.adv.rows_of(&next, b)?;
@@ -1031,10 +1041,11 @@ impl AdversaryLearner {
         let hc = self.adv.hidden_of(&hrows)?;
         let (_, v, _) = tch::no_grad(|| self.adv.step(&x, &hc))?;
         let v = to_vec(&v)?;
+        let scale = self.ret_scale();
         for (j, &i) in trunc.iter().enumerate() {
             if let Some(mut p) = self.st.pending[i].take() {
                 p.truncated = true;
-                p.boot = self.denorm(v[j]);
+                p.boot = in_return_units(scale, v[j]);
                 self.st.completed[i].push(p);
             }
         }
@@ -1201,10 +1212,13 @@ impl AdversaryLearner {
                 let bt = self.batch(&chunks, &zeros, &zeros)?;
                 let (_, v) = tch::no_grad(|| self.forward_seq(&bt))?;
                 let v = to_vec(&v)?;
+                let scale = self.ret_scale();
                 let mut out = zeros.clone();
                 for (j, &(i, start, len)) in chunks.iter().enumerate() {
                     for t in 0..len {
-                        out[i][start + t] = f64::from(self.denorm(v[t * chunks.len() + j]));
+                        // Rounded through f32 as the rollout's stored values are.
+                        out[i][start + t] =
+                            f64::from(in_return_units(scale, v[t * chunks.len() + j]));
                     }
                 }
                 out
@@ -1218,7 +1232,7 @@ impl AdversaryLearner {
                         self.st.ret_norm.update(&[*r])?;
                     }
                 }
-                let (m, sd) = (self.st.ret_norm.mean()[0], self.st.ret_norm.std()[0]);
+                let (m, sd) = self.ret_scale();
                 rets.iter_mut().flatten().for_each(|r| *r = (*r - m) / sd);
             }
             let all: Vec<f64> = advs.iter().flatten().copied().collect();
