@@ -127,8 +127,9 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
             "--json".into(),
             out(&format!("{m}/nominal.json")),
         ])?;
-        // The strongest non-learned attack of the built-in table, on the same episodes and
-        // with the same bound and L: what the learned adversary has to beat.
+        // `bias` (a constant offset at the bound, aimed by probe rollouts) on the same
+        // episodes with the same bound and L: the deterministic worst-case baseline the learned
+        // adversary has to match at least.
         run(vec![
             "eval".into(),
             "--policy".into(),

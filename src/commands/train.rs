@@ -11,17 +11,17 @@ use radar_envs::{Env as _, EnvKind};
 use radar_learn::config::{Method, TrainConfig};
 use radar_learn::train::checkpoint_dir;
 use radar_learn::{EnvParams, Trainer};
+use radar_params::{apply_overrides, load_ros_yaml};
+use radar_policy_runtime::FrozenPolicy;
+use serde::Serialize;
+
+use crate::output::{write_atomic, write_json};
 
 /// The columns of `training.csv`, one row per update: the victim's return and cost of the
 /// episodes that ended in the update's rollout, β and the Ĵc the dual step used, the losses,
 /// and the training adversary's mean reward per step (−r + κc) and policy std in units of ε
 /// (NaN without a learned adversary).
 pub const TRAINING_CSV_HEADER: &str = "iteration,steps,mean_return,mean_cost,episodes,beta,jc,policy_loss,value_loss,cost_value_loss,approx_kl,clip_fraction,entropy,steps_per_second,adversary_mean_reward,adversary_std\n";
-use radar_params::{apply_overrides, load_ros_yaml};
-use radar_policy_runtime::FrozenPolicy;
-use serde::Serialize;
-
-use crate::output::{write_atomic, write_json};
 
 /// The commit this binary was built from.
 pub const COMMIT: &str = env!("RADAR_COMMIT");
@@ -288,18 +288,17 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
         let text = std::fs::read_to_string(&log_path)
             .with_context(|| format!("reading {}", log_path.display()))?;
         let header = text.lines().next().unwrap_or_default();
-        if !text.is_empty() && header != TRAINING_CSV_HEADER.trim_end() {
+        if text.is_empty() {
+            TRAINING_CSV_HEADER.to_string()
+        } else if header == TRAINING_CSV_HEADER.trim_end() {
+            text
+        } else {
             bail!(
                 "{}: its columns ({header}) are not this version's ({}); move it aside \
                  to resume (a new one starts at the resumed update)",
                 log_path.display(),
                 TRAINING_CSV_HEADER.trim_end()
             );
-        }
-        if text.is_empty() {
-            TRAINING_CSV_HEADER.to_string()
-        } else {
-            text
         }
     } else {
         TRAINING_CSV_HEADER.to_string()

@@ -641,9 +641,4 @@ impl DeployedActor<'_> {
     pub fn act(&mut self, obs: &[f64], out: &mut [f64]) -> Result<(), ActError> {
         self.policy.act_deployed(obs, &mut self.noise, out)
     }
-
-    /// The policy.
-    pub fn policy(&self) -> &FrozenPolicy {
-        self.policy
-    }
 }
