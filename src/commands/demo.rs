@@ -29,8 +29,8 @@ pub struct DemoArgs {
     /// Training steps of each policy (full demo).
     #[arg(long, default_value_t = 50_000)]
     steps: u64,
-    /// Training steps of each LSTM adversary (full demo): enough for the Table 2 adversary to
-    /// beat `bias` on the demo's policies.
+    /// Training steps of each LSTM adversary (full demo). The report says whether the learned
+    /// adversary or `bias` took more from each policy.
     #[arg(long, default_value_t = 100_000)]
     adversary_steps: u64,
     /// Episodes per evaluation (per benchmark and attack with --builtin).
