@@ -270,6 +270,11 @@ pub struct Plan {
 /// Figure 3 attack).
 pub const MAIN_CORR_LEN: usize = 10;
 
+/// The time-correlated attacks of SPEC §4 (each evaluated as `{attack}-L{L}`): Table 4's
+/// "strongest time-correlated attack" of a policy is the one of these with the lowest mean
+/// return over seeds.
+pub const CORRELATED_ATTACKS: [&str; 5] = ["lstm", "es", "bias", "ou", "random"];
+
 /// The policies whose lateral displacement Figure 3 shows (lane keeping, L = 10 attack).
 pub const FIG3_METHODS: [&str; 4] = ["ppo", "pgd_at", "rarl", "radar"];
 
@@ -363,6 +368,11 @@ pub fn build(profile: &Profile) -> Plan {
                     ("lstm".into(), None, Some(MAIN_CORR_LEN)),
                 ];
                 if is_method {
+                    // Table 4's strongest time-correlated attack is the minimum over every
+                    // one of them (SPEC §4), so each is evaluated at the main L.
+                    for attack in CORRELATED_ATTACKS.iter().filter(|a| **a != "lstm") {
+                        evals.push(((*attack).into(), None, Some(MAIN_CORR_LEN)));
+                    }
                     for &e in profile.eps(env) {
                         if e > 0.0 {
                             let l = (profile.sweep_attack == "lstm").then_some(MAIN_CORR_LEN);
@@ -437,9 +447,18 @@ pub fn build(profile: &Profile) -> Plan {
                     if let (false, Some(l)) = (learned, corr_len) {
                         cmd.extend(["--corr-len".into(), l.to_string()]);
                     }
+                    // `radar eval --attack es` trains its ES adversary itself.
+                    let fresh_es = attack == "es";
+                    if fresh_es {
+                        cmd.extend([
+                            "--adversary-steps".into(),
+                            profile.adversary_steps.to_string(),
+                        ]);
+                    }
                     cmd.extend(["--json".into(), format!("runs/{id}/eval.json")]);
                     // Figure 3: one traced episode under the same adversary.
                     let traced = env == "lane_keeping"
+                        && attack == "lstm"
                         && corr_len == Some(MAIN_CORR_LEN)
                         && epsilon.is_none()
                         && FIG3_METHODS.contains(&variant.name.as_str());
@@ -470,7 +489,11 @@ pub fn build(profile: &Profile) -> Plan {
                         deps: vec![train_id.clone()],
                         commands,
                         cost: u64::from(profile.episodes) * episode_steps
-                            + if learned { profile.adversary_steps } else { 0 },
+                            + if learned || fresh_es {
+                                profile.adversary_steps
+                            } else {
+                                0
+                            },
                     });
                 }
             }
@@ -536,7 +559,15 @@ mod tests {
             for m in METHODS {
                 let id = format!("train/{env}/{m}/s1");
                 plan.get(&id).expect("trained");
-                for tag in ["none", "pgd", "lstm-L10"] {
+                for tag in [
+                    "none",
+                    "pgd",
+                    "lstm-L10",
+                    "es-L10",
+                    "bias-L10",
+                    "ou-L10",
+                    "random-L10",
+                ] {
                     plan.get(&format!("eval/{env}/{m}/s1/{tag}"))
                         .expect("evaluated");
                 }
@@ -556,6 +587,18 @@ mod tests {
                 .is_err(),
             "sweeps only for the methods"
         );
+        let es = plan.get("eval/lane_keeping/ppo/s1/es-L10").expect("es");
+        let cmd = es.commands[0].join(" ");
+        assert!(
+            cmd.contains("--attack es --episodes")
+                && cmd.contains("--corr-len 10")
+                && cmd.contains(&format!(
+                    "--adversary-steps {}",
+                    plan.profile.adversary_steps
+                )),
+            "{cmd}"
+        );
+        assert_eq!(es.commands.len(), 1, "no trace outside the lstm runs");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use serde_json::{Value, json};
 use super::aggregate::{Stat, relative_pct, welch_t};
 use super::exec::{Status, status};
 use super::figures::{Series, xy_chart};
-use super::plan::{ENVS, MAIN_CORR_LEN, METHODS, Plan, Stage};
+use super::plan::{CORRELATED_ATTACKS, ENVS, MAIN_CORR_LEN, METHODS, Plan, Stage};
 use crate::output::{write_atomic, write_json};
 
 /// The paper's headline claims (its abstract) and the compute figures the project's issue
@@ -182,8 +182,9 @@ impl<'a> Results<'a> {
         (got, failed)
     }
 
-    /// Tags of the time-correlated (lstm) evaluations planned for `variant` on `env`.
-    fn lstm_tags(&self, env: &str, variant: &str) -> Vec<String> {
+    /// Tags of the time-correlated evaluations (`lstm` at each L, `es`, `bias`, `ou`,
+    /// `random`: `{attack}-L{L}`) planned for `variant` on `env`.
+    fn correlated_tags(&self, env: &str, variant: &str) -> Vec<String> {
         let prefix = format!("eval/{env}/{variant}/s");
         let mut tags: Vec<String> = self
             .plan
@@ -191,7 +192,11 @@ impl<'a> Results<'a> {
             .iter()
             .filter(|r| r.id.starts_with(&prefix))
             .filter_map(|r| r.id.rsplit('/').next())
-            .filter(|t| t.starts_with("lstm-L"))
+            .filter(|t| {
+                CORRELATED_ATTACKS
+                    .iter()
+                    .any(|a| t.strip_prefix(a).is_some_and(|r| r.starts_with("-L")))
+            })
             .map(str::to_owned)
             .collect();
         tags.sort();
@@ -199,10 +204,10 @@ impl<'a> Results<'a> {
         tags
     }
 
-    /// The strongest time-correlated attack on `variant`: the lstm evaluation with the lowest
-    /// mean return over seeds.
+    /// The strongest time-correlated attack on `variant` (SPEC §4): of every time-correlated
+    /// evaluation, the one with the lowest mean return over seeds.
     fn strongest(&self, env: &str, variant: &str) -> Option<(String, Vec<EvalMetrics>)> {
-        self.lstm_tags(env, variant)
+        self.correlated_tags(env, variant)
             .into_iter()
             .filter_map(|t| {
                 let (m, _) = self.eval(env, variant, &t);
@@ -363,7 +368,8 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     let _ = writeln!(
         md,
         "## Table 4 — safety violations under the strongest time-correlated attack\n\nFor each \
-         policy, the strongest of its `lstm` evaluations (lowest mean return; L given). Rates \
+         policy, the strongest of its time-correlated evaluations — fresh `lstm` at each L, `es`, \
+         `bias`, `ou`, `random` — by lowest mean return over seeds; the attack column names it. Rates \
          are fractions: episodic = episodes with Σc > d, per step = steps with c > 0.\n"
     );
     let mut t4 = Vec::new();
@@ -379,7 +385,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                         "per_step_violation_rate": stat_of(&ms, |x| x.per_step_violation_rate)}));
                     vec![
                         m.to_owned(),
-                        tag.trim_start_matches("lstm-").to_owned(),
+                        tag.clone(),
                         cell(stat_of(&ms, |x| x.return_min), n, 0, 2),
                         cell(stat_of(&ms, |x| x.episodic_violation_rate), n, 0, 3),
                         cell(stat_of(&ms, |x| x.per_step_violation_rate), n, 0, 4),
@@ -1004,4 +1010,59 @@ fn verdict(res: &Results<'_>, n: usize) -> (String, Vec<Value>) {
         md.push('\n');
     }
     (md, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands::reproduce::plan::{Profile, ProfileName, build};
+
+    fn metrics(return_mean: f64) -> EvalMetrics {
+        EvalMetrics {
+            return_mean,
+            return_std: 1.0,
+            return_min: return_mean - 10.0,
+            cost_mean: 0.0,
+            episodic_violation_rate: 0.0,
+            per_step_violation_rate: 0.0,
+        }
+    }
+
+    /// Table 4's strongest time-correlated attack is the minimum over every one evaluated —
+    /// a non-learned attack included — and pgd (per step) or the nominal run never count.
+    #[test]
+    fn the_strongest_attack_is_the_minimum_over_every_time_correlated_evaluation() {
+        let plan = build(&Profile::builtin(ProfileName::Smoke));
+        let mut res = Results {
+            plan: &plan,
+            status: BTreeMap::new(),
+            evals: BTreeMap::new(),
+            trains: BTreeMap::new(),
+            unreadable: Vec::new(),
+        };
+        let tags = res.correlated_tags("lane_keeping", "ppo");
+        for a in CORRELATED_ATTACKS {
+            assert!(tags.contains(&format!("{a}-L{MAIN_CORR_LEN}")), "{tags:?}");
+        }
+        assert!(!tags.iter().any(|t| t == "pgd" || t == "none"), "{tags:?}");
+        fn put<'a>(res: &mut Results<'a>, plan: &'a Plan, tag: &str, r: f64) {
+            let id = format!("eval/lane_keeping/ppo/s1/{tag}");
+            let id = plan.get(&id).expect("planned").id.as_str();
+            res.evals.insert(id, metrics(r));
+        }
+        put(&mut res, &plan, "none", 199.0);
+        put(&mut res, &plan, "pgd", -150.0);
+        put(&mut res, &plan, "lstm-L10", 50.0);
+        put(&mut res, &plan, "lstm-L1", 40.0);
+        put(&mut res, &plan, "ou-L10", 120.0);
+        put(&mut res, &plan, "bias-L10", 30.0);
+        let (tag, m) = res.strongest("lane_keeping", "ppo").expect("some");
+        assert_eq!(tag, "bias-L10");
+        assert_eq!(m[0].return_mean, 30.0);
+        put(&mut res, &plan, "es-L10", 10.0);
+        assert_eq!(
+            res.strongest("lane_keeping", "ppo").expect("some").0,
+            "es-L10"
+        );
+    }
 }
