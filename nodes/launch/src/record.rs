@@ -1,5 +1,8 @@
 //! The launcher's recorder: one subscription per graph topic on the launcher's own node,
-//! every received message written to a [`BagWriter`].
+//! every received message written to a [`BagWriter`] — each step once: in lockstep the sim
+//! re-sends a step whose command is late (and the nodes downstream answer it again), so a
+//! message for the same (episode, step) as the last one recorded on its topic is a re-send
+//! and is not written again.
 
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -25,12 +28,37 @@ fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// A per-step graph message: its (episode, step).
+trait Stepped {
+    fn episode_step(&self) -> (u32, u32);
+}
+
+macro_rules! stepped {
+    ($($t:ty),*) => {$(
+        impl Stepped for $t {
+            fn episode_step(&self) -> (u32, u32) {
+                (self.episode, self.step)
+            }
+        }
+    )*};
+}
+
+stepped!(
+    radar_msgs::Observation,
+    radar_msgs::Perturbation,
+    radar_msgs::Command,
+    radar_msgs::PlantState,
+    radar_msgs::SafetyStatus
+);
+
 struct Tap<M> {
     name: &'static str,
     sub: Subscription<M>,
+    /// (episode, step) of the last message written.
+    last: Option<(u32, u32)>,
 }
 
-impl<M: RosMessage + 'static> Tap<M> {
+impl<M: RosMessage + Stepped + 'static> Tap<M> {
     fn new(
         node: &mut Node,
         topic: topics::Topic<M>,
@@ -50,11 +78,17 @@ impl<M: RosMessage + 'static> Tap<M> {
                     },
                 )
                 .map_err(io)?,
+            last: None,
         })
     }
 
-    fn drain(&self, bag: &mut BagWriter) -> Result<(), LaunchError> {
+    fn drain(&mut self, bag: &mut BagWriter) -> Result<(), LaunchError> {
         while let Some(r) = self.sub.take_received() {
+            let at = Some(r.message.episode_step());
+            if at == self.last {
+                continue;
+            }
+            self.last = at;
             let log = r
                 .received_timestamp_ns
                 .filter(|&t| t > 0)
