@@ -208,6 +208,7 @@ fn smoke_profile_runs_end_to_end() {
         "## Figure 3",
         "## Correlation-length sweep",
         "## Ablations of RADAR",
+        "## Figure A.1",
         "## Verdict",
     ] {
         assert!(report.contains(needle), "report lacks {needle}");
@@ -218,9 +219,34 @@ fn smoke_profile_runs_end_to_end() {
         "fig2_lane_keeping.png",
         "fig2_voltage_control.png",
         "fig3_lane_keeping.png",
+        "figA1_lane_keeping_cost.png",
+        "figA1_lane_keeping_adversary.png",
+        "figA1_voltage_control_cost.png",
+        "figA1_voltage_control_beta.png",
     ] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // Every method has a cost curve (no episode ends in the smoke profile's two updates, so
+    // there are no return points); the adversary curves are those of the methods with a
+    // learned adversary.
+    let results: serde_json::Value =
+        serde_json::from_str(&read(&dir.join("results.json"))).unwrap();
+    let curves = results["tables"]["figureA1"].as_array().unwrap();
+    let has = |env: &str, m: &str, col: &str| {
+        curves.iter().any(|c| {
+            c["env"] == env
+                && c["method"] == m
+                && c["column"] == col
+                && c["updates"].as_u64() > Some(0)
+        })
+    };
+    for m in ["ppo", "pgd_at", "radar", "radar_step", "cpo"] {
+        assert!(has("lane_keeping", m, "jc"), "{m}: {curves:?}");
+    }
+    for m in ["rarl", "rsrl", "radar"] {
+        assert!(has("voltage_control", m, "adversary_mean_reward"), "{m}");
+    }
+    assert!(!has("lane_keeping", "ppo", "adversary_mean_reward"));
     // Resume: a second invocation finds everything done and runs nothing.
     let o = radar(&[
         "reproduce",

@@ -46,6 +46,7 @@
       init_log_std: -0.5     # initial log std, in units of epsilon
       critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
       value_norm: true       # standardise the critic's targets by the running return mean and std
+      warmup: 0.0            # pgd_at, radar_step: the pgd attack's bound ramps from 0 to epsilon over this fraction of total_steps
     cpo:                     # Constrained Policy Optimization (Achiam et al. 2017)
       target_kl: 0.01        # trust region delta: mean KL(old || new) of a policy step
       damping: 0.1           # Fisher-vector product damping (H + damping I)

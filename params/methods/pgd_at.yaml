@@ -43,5 +43,6 @@
       init_log_std: -0.5     # initial log std, in units of epsilon
       critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
       value_norm: true       # standardise the critic's targets by the running return mean and std
+      warmup: 0.4            # pgd_at, radar_step: the pgd attack's bound ramps from 0 to epsilon over this fraction of total_steps
     eval_episodes: 10        # final nominal evaluation episodes (seeds disjoint from training)
     checkpoint_every: 25     # updates between checkpoints (0 = only at the end)

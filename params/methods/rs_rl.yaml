@@ -44,6 +44,7 @@
       init_log_std: -0.5     # initial log std, in units of epsilon
       critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
       value_norm: true       # standardise the critic's targets by the running return mean and std
+      warmup: 0.0            # pgd_at, radar_step: the pgd attack's bound ramps from 0 to epsilon over this fraction of total_steps
     smoothing:               # randomized smoothing: training noise and the deployed smoothed policy
       sigma: default         # Gaussian noise std on every raw observation component, or default (lane 0.1, grid 0.02)
       samples: 100           # noisy copies averaged by the deployed policy

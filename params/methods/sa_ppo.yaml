@@ -43,6 +43,7 @@
       init_log_std: -0.5     # initial log std, in units of epsilon
       critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
       value_norm: true       # standardise the critic's targets by the running return mean and std
+      warmup: 0.0            # pgd_at, radar_step: the pgd attack's bound ramps from 0 to epsilon over this fraction of total_steps
     sa:                      # SA-PPO regulariser kappa * E_s max_{|delta|_inf <= eps} sum_j ((mu_j(s+delta) - mu_j(s))/sigma_j)^2
       kappa: 0.1             # weight of the regulariser in the PPO loss
       epsilon: 0.1           # final l_inf bound, normalised observation units

@@ -31,7 +31,7 @@ pub struct TrainArgs {
     /// Benchmark: lane_keeping or voltage_control.
     #[arg(long)]
     env: EnvKind,
-    /// Method: ppo, ppo_lag, rarl, rsrl, radar, cpo, sa_ppo or rs_rl.
+    /// Method: ppo, ppo_lag, pgd_at, rarl, rsrl, radar, radar_step, cpo, sa_ppo or rs_rl.
     #[arg(long, value_parser = parse_method)]
     method: Method,
     /// Environment steps (overrides total_steps).
@@ -372,6 +372,8 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
                     format!("  adv reward {:.3}", s.adversary.mean_reward)
                 } else if cfg.method == Method::SaPpo {
                     format!("  sa_reg {:.4} (eps {:.3})", s.sa_regulariser, s.sa_epsilon)
+                } else if cfg.uses_pgd() {
+                    format!("  pgd eps {:.3}", s.pgd_epsilon)
                 } else if let Some(c) = &s.cpo {
                     format!(
                         "  cpo {:?}{}",

@@ -262,6 +262,12 @@ pub struct AdversaryConfig {
     /// short training to reach that scale, and until then the advantages carry little signal.
     /// Default true.
     pub value_norm: bool,
+    /// Warm-up of the per-step `pgd` training attack of `pgd_at` and `radar_step`: its bound
+    /// grows linearly from 0 to ε over this fraction of `total_steps` ([`linear_ramp`], as
+    /// SA-PPO ramps its ε), so the policy learns to drive before it learns to resist. A
+    /// learned adversary starts weak and learns, so the key does not apply to it. Default 0
+    /// (full bound from the first update); `pgd_at` and `radar_step` default to 0.4.
+    pub warmup: f64,
 }
 
 /// Where a learned adversary's critic lives (`adversary.critic`).
@@ -306,6 +312,7 @@ impl Default for AdversaryConfig {
             init_log_std: -0.5,
             critic: AdversaryCritic::Separate,
             value_norm: true,
+            warmup: 0.0,
         }
     }
 }
@@ -515,20 +522,38 @@ impl Default for TrainConfig {
     }
 }
 
+/// The default `adversary.warmup` of `pgd_at` and `radar_step` (SA-PPO's ramp fraction).
+pub const PGD_WARMUP: f64 = 0.4;
+
+/// A bound after `steps` of `total_steps`, growing linearly from 0 to `full` over the first
+/// `fraction` of training and constant after (`fraction = 0`: `full` from the start). The
+/// ε schedules of `sa_ppo` (`sa.ramp_fraction`) and of the `pgd` training attack
+/// (`adversary.warmup`).
+pub fn linear_ramp(full: f64, fraction: f64, steps: u64, total_steps: u64) -> f64 {
+    let ramp = fraction * total_steps as f64;
+    if ramp <= 0.0 {
+        full
+    } else {
+        full * (steps as f64 / ramp).min(1.0)
+    }
+}
+
 impl TrainConfig {
     /// The defaults of `method`.
     pub fn for_method(method: Method) -> Self {
         let adversary = match method {
-            Method::Ppo
-            | Method::PpoLag
-            | Method::Cpo
-            | Method::SaPpo
-            | Method::RsRl
-            | Method::RadarStep => AdversaryConfig::default(),
+            Method::Ppo | Method::PpoLag | Method::Cpo | Method::SaPpo | Method::RsRl => {
+                AdversaryConfig::default()
+            }
+            Method::RadarStep => AdversaryConfig {
+                warmup: PGD_WARMUP,
+                ..AdversaryConfig::default()
+            },
             // SPEC §3: ℓ2, ε = 0.1 (on the benchmark's default target).
             Method::PgdAt => AdversaryConfig {
                 norm: Norm::L2,
                 epsilon: OrDefault::Value(0.1),
+                warmup: PGD_WARMUP,
                 ..AdversaryConfig::default()
             },
             Method::Rarl => AdversaryConfig {
@@ -686,6 +711,7 @@ impl Validate for TrainConfig {
             return Err(violation("adversary.minibatch", 0, "must be >= 1"));
         }
         check_range("adversary.init_log_std", a.init_log_std, -10.0, 5.0, "")?;
+        check_range("adversary.warmup", a.warmup, 0.0, 1.0, "")?;
         if let OrDefault::Value(e) = a.epsilon
             && !(e.is_finite() && e >= 0.0)
         {

@@ -29,12 +29,7 @@ use crate::{ActorCritic, LearnError};
 /// ε after `steps` of `total_steps`: linear from 0 to `cfg.epsilon` over the first
 /// `cfg.ramp_fraction` of training, then constant (`ramp_fraction = 0`: constant from the start).
 pub fn sa_epsilon(cfg: &SaConfig, steps: u64, total_steps: u64) -> f64 {
-    let ramp = cfg.ramp_fraction * total_steps as f64;
-    if ramp <= 0.0 {
-        cfg.epsilon
-    } else {
-        cfg.epsilon * (steps as f64 / ramp).min(1.0)
-    }
+    crate::config::linear_ramp(cfg.epsilon, cfg.ramp_fraction, steps, total_steps)
 }
 
 /// Σ_j ((μ_j(obs + δ) − μ_j(obs))/σ_j)² averaged over the batch, with the graph to the policy.

@@ -53,7 +53,7 @@ use crate::adversary::{
     Adversary, AdversaryLearner, AdversaryStats, LearnerState, MemberStep, member_states,
     step_members,
 };
-use crate::config::{BetaSchedule, CostCritic, Method, TrainConfig};
+use crate::config::{BetaSchedule, CostCritic, Method, TrainConfig, linear_ramp};
 use crate::cpo::{self, CpoBatch, CpoStats};
 use crate::sa;
 use crate::smoothing::{SmoothingCertificate, certificate};
@@ -155,6 +155,10 @@ pub struct UpdateStats {
     /// `sa_ppo`: the ramped ε of this update (0 for other methods).
     #[serde(default)]
     pub sa_epsilon: f64,
+    /// `pgd_at` / `radar_step`: the bound of the per-step `pgd` attack on this update's rollout
+    /// (ramped by `adversary.warmup`; 0 for other methods).
+    #[serde(default)]
+    pub pgd_epsilon: f64,
     /// `cpo`: what the policy step did (`None` for other methods).
     #[serde(default)]
     pub cpo: Option<CpoStats>,
@@ -385,6 +389,22 @@ impl Trainer {
         })
     }
 
+    /// `pgd_at` / `radar_step`: the bound of the per-step `pgd` attack on the next rollout, the
+    /// adversary group's ε ramped by `adversary.warmup` ([`linear_ramp`]); 0 for every other
+    /// method.
+    pub fn pgd_epsilon(&self) -> f64 {
+        if !self.cfg.uses_pgd() {
+            return 0.0;
+        }
+        let a = &self.cfg.adversary;
+        linear_ramp(
+            a.epsilon_for(self.spec.kind),
+            a.warmup,
+            self.steps,
+            self.cfg.total_steps,
+        )
+    }
+
     fn collect(&mut self) -> Result<Rollout, LearnError> {
         let (n, od, ad) = (self.cfg.num_envs, self.spec.obs_dim, self.spec.act_dim);
         let t_len = self.cfg.rollout_len / n;
@@ -399,7 +419,9 @@ impl Trainer {
         let mut seen = self.obs.clone();
         // pgd_at / radar_step: the per-step white-box attack on a snapshot of the current
         // policy (pure Rust), chosen afresh for every sample.
-        let victim = if self.cfg.uses_pgd() {
+        // Its bound warms up over the first `adversary.warmup` of training; no attack at 0.
+        let pgd_epsilon = self.pgd_epsilon();
+        let victim = if pgd_epsilon > 0.0 {
             let (meta, tensors) = self.frozen("", serde_json::Value::Null)?;
             Some(FrozenPolicy::from_parts(meta, &tensors)?)
         } else {
@@ -407,7 +429,7 @@ impl Trainer {
         };
         let pgd_spec = AttackSpec {
             target: self.cfg.adversary.target_for(self.spec.kind),
-            epsilon: self.cfg.adversary.epsilon_for(self.spec.kind),
+            epsilon: pgd_epsilon,
             norm: self.cfg.adversary.norm,
             corr_len: 1,
             ..AttackSpec::defaults_for(self.spec.kind, AttackKind::None)
@@ -627,6 +649,7 @@ impl Trainer {
     /// one after the other: on two cores RADAR's adversary costs little more than its rollout.
     pub fn update(&mut self) -> Result<UpdateStats, LearnError> {
         let t0 = Instant::now();
+        let pgd_epsilon = self.pgd_epsilon();
         let ro = self.collect()?;
         let rollout_seconds = t0.elapsed().as_secs_f64();
         // The adversary's N_adv phases, timed on whichever thread runs them.
@@ -658,6 +681,7 @@ impl Trainer {
         stats.steps_per_second = self.cfg.rollout_len as f64 / secs;
         stats.rollout_seconds = rollout_seconds;
         stats.learn_seconds = secs - rollout_seconds;
+        stats.pgd_epsilon = pgd_epsilon;
         Ok(stats)
     }
 
@@ -797,6 +821,7 @@ impl Trainer {
             adversary: AdversaryStats::default(),
             sa_regulariser: sr / count,
             sa_epsilon: sa_eps.unwrap_or(0.0),
+            pgd_epsilon: 0.0,
             cpo: None,
         })
     }
@@ -895,6 +920,7 @@ impl Trainer {
             adversary: AdversaryStats::default(),
             sa_regulariser: 0.0,
             sa_epsilon: 0.0,
+            pgd_epsilon: 0.0,
             cpo: Some(step),
         })
     }

@@ -83,3 +83,42 @@ fn radar_step_is_ppo_lagrangian_without_a_bound() {
     );
     assert_ne!(base, a);
 }
+
+/// `adversary.warmup`: the pgd bound grows linearly from 0 over that fraction of training, then
+/// holds; an update at bound 0 is exactly PPO's (nothing is attacked, nothing extra drawn).
+#[test]
+fn the_pgd_bound_warms_up_from_zero() {
+    let mut c = cfg(Method::PgdAt, 0.1, Target::Actuator);
+    c.total_steps = 8192;
+    c.adversary.warmup = 0.5;
+    let mut t = Trainer::new(c.clone(), EnvParams::defaults(EnvKind::LaneKeeping), 5).unwrap();
+    let mut bounds = Vec::new();
+    while !t.done() {
+        bounds.push(t.update().unwrap().pgd_epsilon);
+    }
+    let want = [0.0, 0.025, 0.05, 0.075, 0.1, 0.1, 0.1, 0.1];
+    assert_eq!(bounds.len(), want.len());
+    for (got, want) in bounds.iter().zip(want) {
+        assert!((got - want).abs() < 1e-12, "{bounds:?}");
+    }
+    // The first update, at bound 0, is PPO's; the second, attacked, is not.
+    let first_two = |c: &TrainConfig| {
+        let mut t = Trainer::new(c.clone(), EnvParams::defaults(EnvKind::LaneKeeping), 5).unwrap();
+        let mut out = Vec::new();
+        for _ in 0..2 {
+            t.update().unwrap();
+            let (_, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
+            out.push(safetensors_bytes(&tensors).unwrap());
+        }
+        out
+    };
+    let mut ppo = c.clone();
+    ppo.method = Method::Ppo;
+    ppo.adversary = TrainConfig::for_method(Method::Ppo).adversary;
+    let (p, a) = (first_two(&ppo), first_two(&c));
+    assert_eq!(p[0], a[0], "bound 0 attacks nothing");
+    assert_ne!(p[1], a[1], "the warmed-up bound attacks");
+    // Without a warm-up the first update is already attacked.
+    c.adversary.warmup = 0.0;
+    assert_ne!(p[0], first_two(&c)[0]);
+}

@@ -692,6 +692,8 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     let _ = writeln!(md, "![Figure 3](fig3_lane_keeping.png)\n");
     tables.insert("figure3".into(), Value::Array(fig3));
 
+    learning_curves(dir, &res, &mut md, &mut tables)?;
+
     // Correlation-length sweep.
     let _ = writeln!(
         md,
@@ -836,7 +838,124 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
 }
 
 /// Column `column` of a trace CSV (header `step,...`) against its step.
+/// The learning curves of Appendix Figure A.1, one figure per benchmark and quantity: what
+/// each training run's `training.csv` holds per update, against the training step.
+const LEARNING_CURVES: [(&str, &str, &str); 4] = [
+    ("mean_return", "victim episode return", "return"),
+    ("jc", "victim episode cost Ĵc", "cost"),
+    ("beta", "Lagrange multiplier β", "beta"),
+    (
+        "adversary_mean_reward",
+        "adversary reward per decision",
+        "adversary",
+    ),
+];
+
+/// Points `(training step, mean, 0)` of a learning curve.
+type Curve = Vec<(f64, f64, f64)>;
+
+/// One method's curve of `column`: the mean over the seeds whose training run is done, at each
+/// training step (every seed of a method updates at the same steps), NaN cells left out; `None`
+/// when no seed has a finite value or, for the adversary and β columns, when every value is 0
+/// (a method without an adversary or a multiplier).
+fn mean_curve(
+    dir: &Path,
+    res: &Results,
+    env: &str,
+    method: &str,
+    column: &str,
+) -> anyhow::Result<Option<(Curve, usize)>> {
+    let mut at: BTreeMap<u64, (f64, usize)> = BTreeMap::new();
+    let mut seeds = 0;
+    for s in res.seeds() {
+        let id = format!("train/{env}/{method}/s{s}");
+        if !res.trains.contains_key(id.as_str()) {
+            continue;
+        }
+        let path = dir.join("runs").join(&id).join("training.csv");
+        seeds += 1;
+        for (x, y) in read_columns(&path, "steps", column)? {
+            if y.is_finite() {
+                let e = at.entry(x as u64).or_insert((0.0, 0));
+                e.0 += y;
+                e.1 += 1;
+            }
+        }
+    }
+    let pts: Vec<(f64, f64, f64)> = at
+        .into_iter()
+        .map(|(x, (sum, k))| (x as f64, sum / k as f64, 0.0))
+        .collect();
+    let flat = matches!(column, "adversary_mean_reward" | "beta") && pts.iter().all(|p| p.1 == 0.0);
+    Ok((!pts.is_empty() && !flat).then_some((pts, seeds)))
+}
+
+/// Appendix Figure A.1 and its companions: per benchmark, the victim's return and cost, β and
+/// the adversary's reward against the training step for every method (mean over seeds), so a
+/// collapse or an adversary that stops learning is visible.
+fn learning_curves(
+    dir: &Path,
+    res: &Results,
+    md: &mut String,
+    tables: &mut serde_json::Map<String, Value>,
+) -> anyhow::Result<()> {
+    let _ = writeln!(
+        md,
+        "## Figure A.1 — learning curves\n\nPer update of every method's training run \
+         (`training.csv`), mean over the seeds at each training step: the victim's episode \
+         return on its training rollouts (under its training adversary or attack; no point \
+         for an update in which no episode ended), its episode cost Ĵc (the mean over the \
+         episodes that ended, else the per-step cost rate × the horizon), the Lagrange \
+         multiplier β, and the adversary's mean reward per decision (−r + κc summed over its \
+         L steps; the paper's Figure A.1).\n"
+    );
+    let mut listed = Vec::new();
+    for env in ENVS {
+        for (column, label, key) in LEARNING_CURVES {
+            let mut series = Vec::new();
+            for m in METHODS {
+                match mean_curve(dir, res, env, m, column) {
+                    Ok(Some((points, seeds))) => {
+                        listed.push(json!({"env": env, "method": m, "column": column,
+                            "seeds": seeds, "updates": points.len()}));
+                        series.push(Series {
+                            name: m.to_owned(),
+                            points,
+                        });
+                    }
+                    Ok(None) => {}
+                    // A missing or damaged training.csv costs its curve, not the report.
+                    Err(e) => {
+                        let _ = writeln!(md, "- `{m}`, {}: no {key} curve ({e:#})", env_title(env));
+                    }
+                }
+            }
+            if series.is_empty() {
+                continue;
+            }
+            let file = format!("figA1_{env}_{key}.png");
+            xy_chart(
+                &dir.join(&file),
+                &format!("Figure A.1 — {}: {label}", env_title(env)),
+                "training step",
+                label,
+                &series,
+                true,
+            )?;
+            let _ = writeln!(md, "![Figure A.1, {}, {label}]({file})\n", env_title(env));
+        }
+    }
+    tables.insert("figureA1".into(), Value::Array(listed));
+    Ok(())
+}
+
 fn read_trace(path: &Path, column: &str) -> anyhow::Result<Vec<(f64, f64)>> {
+    read_columns(path, "step", column)
+}
+
+/// The `(x, y)` pairs of two named columns of a CSV file with a header line (`NaN` cells, as
+/// `training.csv` writes for an update in which no episode ended, parse as NaN).
+fn read_columns(path: &Path, x_column: &str, column: &str) -> anyhow::Result<Vec<(f64, f64)>> {
     let text = crate::output::read_text(path)?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines
@@ -850,8 +969,8 @@ fn read_trace(path: &Path, column: &str) -> anyhow::Result<Vec<(f64, f64)>> {
         .with_context(|| format!("{}: no column `{column}`", path.display()))?;
     let step = header
         .iter()
-        .position(|h| *h == "step")
-        .with_context(|| format!("{}: no column `step`", path.display()))?;
+        .position(|h| *h == x_column)
+        .with_context(|| format!("{}: no column `{x_column}`", path.display()))?;
     let mut out = Vec::new();
     for (k, line) in lines.enumerate() {
         let f: Vec<&str> = line.split(',').collect();
@@ -1064,5 +1183,68 @@ mod tests {
             res.strongest("lane_keeping", "ppo").expect("some").0,
             "es-L10"
         );
+    }
+
+    /// A learning curve is the mean over the seeds whose training is done, at each step, with
+    /// NaN updates (no episode ended) left out; a method whose adversary column is all 0 (it
+    /// has none) gets no adversary curve.
+    #[test]
+    fn a_learning_curve_averages_the_done_seeds_at_each_step() {
+        let mut profile = Profile::builtin(ProfileName::Smoke);
+        profile.seeds = vec![1, 2, 3];
+        let plan = build(&profile);
+        let dir = std::env::temp_dir().join(format!("radar-curves-{}", std::process::id()));
+        let csv = |method: &str, seed: u64, rows: &[(u64, &str, f64)]| {
+            let run = dir.join(format!("runs/train/lane_keeping/{method}/s{seed}"));
+            std::fs::create_dir_all(&run).unwrap();
+            let mut text = String::from("iteration,steps,mean_return,adversary_mean_reward\n");
+            for (k, (step, ret, adv)) in rows.iter().enumerate() {
+                text.push_str(&format!("{},{step},{ret},{adv}\n", k + 1));
+            }
+            std::fs::write(run.join("training.csv"), text).unwrap();
+        };
+        csv("radar", 1, &[(2048, "10", 1.0), (4096, "NaN", 3.0)]);
+        csv("radar", 2, &[(2048, "20", 2.0), (4096, "40", 5.0)]);
+        // Seed 3's run is not done: its file is not read.
+        csv("radar", 3, &[(2048, "1000", 100.0), (4096, "1000", 100.0)]);
+        csv("ppo", 1, &[(2048, "5", 0.0), (4096, "6", 0.0)]);
+        let train = TrainMetrics {
+            steps: 4096.0,
+            wall_seconds: 1.0,
+            steps_per_second: 4096.0,
+            peak_rss_bytes: 0.0,
+        };
+        let mut res = Results {
+            plan: &plan,
+            status: BTreeMap::new(),
+            evals: BTreeMap::new(),
+            trains: BTreeMap::new(),
+            unreadable: Vec::new(),
+        };
+        for id in [
+            "train/lane_keeping/radar/s1",
+            "train/lane_keeping/radar/s2",
+            "train/lane_keeping/ppo/s1",
+        ] {
+            res.trains
+                .insert(plan.get(id).expect("planned").id.as_str(), train);
+        }
+        let (ret, seeds) = mean_curve(&dir, &res, "lane_keeping", "radar", "mean_return")
+            .unwrap()
+            .expect("a curve");
+        assert_eq!(seeds, 2);
+        assert_eq!(ret, vec![(2048.0, 15.0, 0.0), (4096.0, 40.0, 0.0)]);
+        let (adv, _) = mean_curve(&dir, &res, "lane_keeping", "radar", "adversary_mean_reward")
+            .unwrap()
+            .expect("a curve");
+        assert_eq!(adv, vec![(2048.0, 1.5, 0.0), (4096.0, 4.0, 0.0)]);
+        let none = mean_curve(&dir, &res, "lane_keeping", "ppo", "adversary_mean_reward").unwrap();
+        assert!(none.is_none(), "{none:?}");
+        assert!(
+            mean_curve(&dir, &res, "lane_keeping", "ppo", "mean_return")
+                .unwrap()
+                .is_some()
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
