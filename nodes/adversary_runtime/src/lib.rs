@@ -43,7 +43,7 @@ use radar_envs::{EnvKind, EnvSpec};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use safetensors::{Dtype, SafeTensors};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The format tag of `adversary.json`.
 pub const FORMAT: &str = "radar-adversary-v1";
@@ -84,8 +84,9 @@ pub enum AdversaryError {
     Input(String),
 }
 
-/// The kinds of learned adversary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+/// The kinds of learned adversary (also the `adversary.kind` of a training configuration,
+/// where `none` means training without one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LearnedKind {
     /// Recurrent (LSTM) adversary with memory.
@@ -107,8 +108,37 @@ impl LearnedKind {
     }
 }
 
+impl std::fmt::Display for LearnedKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Where a learned adversary's critic lives (`adversary.critic`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdversaryCritic {
+    /// A value network of its own, `v.{0,2,…}` tanh layers and `v.out`, on the adversary's
+    /// input (true state, previous action, previous perturbation: the plant's Markov state,
+    /// so the value needs no memory). Default.
+    #[default]
+    Separate,
+    /// A value head `v.out` on the LSTM's top hidden state (the layout of adversaries saved
+    /// before the critic became separate; an `adversary.json` without `critic` reads as this).
+    Shared,
+}
+
+impl std::fmt::Display for AdversaryCritic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            AdversaryCritic::Separate => "separate",
+            AdversaryCritic::Shared => "shared",
+        })
+    }
+}
+
 /// The input normaliser as saved.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputNorm {
     /// Samples seen.
@@ -124,7 +154,7 @@ pub struct InputNorm {
 }
 
 /// `adversary.json`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdversaryMeta {
     /// [`FORMAT`].
@@ -157,21 +187,21 @@ pub struct AdversaryMeta {
     /// on the LSTM trunk; files written before this field existed read as `shared`). An `mlp`
     /// adversary always has a critic of its own, whatever this says.
     #[serde(default = "shared_critic")]
-    pub critic: String,
+    pub critic: AdversaryCritic,
     /// Input normaliser (input = state, previous action, previous perturbation).
     pub input_norm: InputNorm,
     /// Environment steps trained.
     pub steps: u64,
 }
 
-fn shared_critic() -> String {
-    "shared".into()
+fn shared_critic() -> AdversaryCritic {
+    AdversaryCritic::Shared
 }
 
 impl AdversaryMeta {
     /// True when the critic is a network of its own (`adv.v.{2l}` layers).
     pub fn separate_critic(&self) -> bool {
-        self.kind == LearnedKind::Mlp || self.critic == "separate"
+        self.kind == LearnedKind::Mlp || self.critic == AdversaryCritic::Separate
     }
 
     /// Input length: state + action + perturbation.
@@ -180,7 +210,7 @@ impl AdversaryMeta {
     }
 
     /// Checks the values and that they fit benchmark `spec`; the error names the field.
-    fn check(&self, spec: &EnvSpec) -> Result<(), String> {
+    pub fn check(&self, spec: &EnvSpec) -> Result<(), String> {
         if self.format != FORMAT {
             return Err(format!("format = `{}`: expected `{FORMAT}`", self.format));
         }
@@ -217,12 +247,6 @@ impl AdversaryMeta {
         }
         if self.corr_len == 0 {
             return Err("corr_len = 0: must be >= 1 (steps)".into());
-        }
-        if !matches!(self.critic.as_str(), "separate" | "shared") {
-            return Err(format!(
-                "critic = `{}`: expected separate or shared",
-                self.critic
-            ));
         }
         if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
             return Err(format!(
@@ -326,9 +350,7 @@ pub struct LearnedAdversary {
     norm_mean: Vec<f64>,
     norm_std: Vec<f64>,
     feasible: FeasibleSet,
-    sensor_indices: Vec<usize>,
-    action_low: Vec<f64>,
-    action_high: Vec<f64>,
+    spec: EnvSpec,
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -399,6 +421,32 @@ impl LearnedAdversary {
         let tensors = read_tensors(&tp, &bytes)?;
         Self::from_parts(meta, tensors, spec)
             .map_err(|message| AdversaryError::Invalid { path: tp, message })
+    }
+
+    /// The adversary of `meta` and the named tensors `weights` (the contents of
+    /// `adversary.safetensors`) for benchmark `spec`, in memory: what the learning code's
+    /// `Adversary::frozen` hands over, checked as [`LearnedAdversary::load`] checks files.
+    pub fn from_tensors(
+        meta: AdversaryMeta,
+        weights: &radar_policy_runtime::TensorMap,
+        spec: &EnvSpec,
+    ) -> Result<Self, AdversaryError> {
+        let invalid = |file: &str, message: String| AdversaryError::Invalid {
+            path: PathBuf::from(file),
+            message,
+        };
+        meta.check(spec).map_err(|m| invalid(JSON_FILE, m))?;
+        let mut tensors = Tensors::new();
+        for (name, t) in weights {
+            if let Some((i, v)) = t.data().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(invalid(
+                    WEIGHTS_FILE,
+                    format!("tensor {name}[{i}] = {v}: must be finite"),
+                ));
+            }
+            tensors.insert(name.clone(), (t.shape().to_vec(), t.data().to_vec()));
+        }
+        Self::from_parts(meta, tensors, spec).map_err(|m| invalid(WEIGHTS_FILE, m))
     }
 
     fn from_parts(meta: AdversaryMeta, mut t: Tensors, spec: &EnvSpec) -> Result<Self, String> {
@@ -490,9 +538,7 @@ impl LearnedAdversary {
             mean,
             std,
             feasible,
-            sensor_indices: spec.sensor_indices.clone(),
-            action_low: spec.action_low.clone(),
-            action_high: spec.action_high.clone(),
+            spec: spec.clone(),
             meta,
         })
     }
@@ -510,18 +556,7 @@ impl LearnedAdversary {
     /// The nominal signal the perturbation is relative to: the attackable readings of `obs`
     /// (sensor target) or the clipped `action` (actuator target).
     pub fn nominal(&self, obs: &[f64], action: &[f64]) -> Vec<f64> {
-        match self.meta.target {
-            Target::Sensor => self
-                .sensor_indices
-                .iter()
-                .map(|&i| obs.get(i).copied().unwrap_or(0.0))
-                .collect(),
-            Target::Actuator => action
-                .iter()
-                .zip(self.action_low.iter().zip(&self.action_high))
-                .map(|(a, (l, h))| a.clamp(*l, *h))
-                .collect(),
-        }
+        radar_attacks::nominal(&self.spec, self.meta.target, obs, action)
     }
 
     fn hidden_len(&self) -> usize {
@@ -671,7 +706,7 @@ impl AdversaryState {
     /// moves to the next step.
     pub fn record_action(&mut self, adv: &LearnedAdversary, action: &[f64]) {
         for (k, a) in action.iter().enumerate().take(self.prev_a.len()) {
-            self.prev_a[k] = a.clamp(adv.action_low[k], adv.action_high[k]);
+            self.prev_a[k] = a.clamp(adv.spec.action_low[k], adv.spec.action_high[k]);
         }
         self.t += 1;
     }

@@ -5,6 +5,24 @@ use radar_envs::EnvSpec;
 
 use crate::{Norm, Target};
 
+/// The nominal signal a perturbation of `target` is relative to: the attackable readings of the
+/// observation `obs` (sensor target; an index past the end of `obs` reads as 0) or the victim's
+/// `action` clipped to the actuator range (actuator target). The other argument is not read.
+pub fn nominal(spec: &EnvSpec, target: Target, obs: &[f64], action: &[f64]) -> Vec<f64> {
+    match target {
+        Target::Sensor => spec
+            .sensor_indices
+            .iter()
+            .map(|&i| obs.get(i).copied().unwrap_or(0.0))
+            .collect(),
+        Target::Actuator => action
+            .iter()
+            .zip(spec.action_low.iter().zip(&spec.action_high))
+            .map(|(a, (l, h))| a.clamp(*l, *h))
+            .collect(),
+    }
+}
+
 /// ε-set ∩ physical range, relative to a nominal signal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeasibleSet {

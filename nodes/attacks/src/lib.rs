@@ -48,7 +48,7 @@ pub use episode::{
     evaluate_with, evaluate_with_observed, run_episode, run_episode_observed, run_episode_with,
     run_episode_with_observed,
 };
-pub use feasible::FeasibleSet;
+pub use feasible::{FeasibleSet, nominal};
 pub use kinds::rollout_probe;
 
 use radar_envs::{EnvKind, EnvRng, EnvSpec};

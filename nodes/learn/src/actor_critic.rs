@@ -405,19 +405,25 @@ impl ActorCritic {
     }
 
     fn variables(&self) -> Result<TensorMap, LearnError> {
-        let mut map = TensorMap::new();
-        for (name, var) in self.vs.variables() {
-            let t = var
-                .f_detach()?
-                .f_to_device(Device::Cpu)?
-                .f_to_kind(Kind::Float)?
-                .f_contiguous()?;
-            let shape: Vec<usize> = t.size().iter().map(|d| *d as usize).collect();
-            let data = Vec::<f32>::try_from(&t.f_flatten(0, -1)?)?;
-            let tensor = FrozenTensor::new(shape, data)
-                .map_err(|e| LearnError::Input(format!("variable {name}: {e}")))?;
-            map.insert(name, tensor);
-        }
-        Ok(map)
+        tensor_map(&self.vs)
     }
+}
+
+/// Every variable of `vs` by name, as f32 runtime tensors (a policy's or an adversary's
+/// frozen weights).
+pub(crate) fn tensor_map(vs: &nn::VarStore) -> Result<TensorMap, LearnError> {
+    let mut map = TensorMap::new();
+    for (name, var) in vs.variables() {
+        let t = var
+            .f_detach()?
+            .f_to_device(Device::Cpu)?
+            .f_to_kind(Kind::Float)?
+            .f_contiguous()?;
+        let shape: Vec<usize> = t.size().iter().map(|d| *d as usize).collect();
+        let data = Vec::<f32>::try_from(&t.f_flatten(0, -1)?)?;
+        let tensor = FrozenTensor::new(shape, data)
+            .map_err(|e| LearnError::Input(format!("variable {name}: {e}")))?;
+        map.insert(name, tensor);
+    }
+    Ok(map)
 }

@@ -54,8 +54,8 @@
 
 use std::path::Path;
 
-use radar_attacks::{FeasibleSet, Norm, Target};
-use radar_envs::{AnyEnv, Env, EnvKind, EnvSpec, StepInfo, VecEnv};
+use radar_attacks::{FeasibleSet, Target};
+use radar_envs::{AnyEnv, Env, EnvSpec, StepInfo, VecEnv};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_distr::{Distribution, StandardNormal};
@@ -63,102 +63,13 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, Init};
 use tch::{Device, Kind, Tensor};
 
+use radar_adversary_runtime::{AdversaryMeta, FORMAT, LearnedAdversary};
+use radar_policy_runtime::TensorMap;
+
 use crate::adam::Adam;
 use crate::config::{AdversaryConfig, AdversaryCritic, AdversaryKind, TrainConfig};
 use crate::train::EnvParams;
 use crate::{LearnError, ObsNormalizer};
-
-/// The format tag of `adversary.json`.
-pub const ADVERSARY_FORMAT: &str = "radar-adversary-v1";
-
-/// Everything about a learned adversary besides its weights (`adversary.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AdversaryMeta {
-    /// [`ADVERSARY_FORMAT`].
-    pub format: String,
-    /// `lstm` or `mlp`.
-    pub kind: AdversaryKind,
-    /// Benchmark.
-    pub env: EnvKind,
-    /// Target of the perturbation.
-    pub target: Target,
-    /// Norm of the bound.
-    pub norm: Norm,
-    /// Bound ε.
-    pub epsilon: f64,
-    /// Correlation length L.
-    pub corr_len: usize,
-    /// κ of the training reward.
-    pub kappa: f64,
-    /// True-state length.
-    pub state_dim: usize,
-    /// Victim action length.
-    pub act_dim: usize,
-    /// Perturbation length.
-    pub xi_dim: usize,
-    /// Hidden width.
-    pub hidden: usize,
-    /// Layers.
-    pub layers: usize,
-    /// Where the critic lives (an `adversary.json` written before this field reads as
-    /// `shared`, the layout of that time).
-    #[serde(default = "shared_critic")]
-    pub critic: AdversaryCritic,
-    /// Input normaliser (input = state, previous action, previous perturbation).
-    pub input_norm: ObsNormalizer,
-    /// Environment steps trained.
-    pub steps: u64,
-}
-
-fn shared_critic() -> AdversaryCritic {
-    AdversaryCritic::Shared
-}
-
-impl AdversaryMeta {
-    /// True when the critic is a network of its own: always for `mlp` (files without the
-    /// `critic` field included), by `critic` for `lstm`.
-    pub fn separate_critic(&self) -> bool {
-        self.kind == AdversaryKind::Mlp || self.critic == AdversaryCritic::Separate
-    }
-
-    /// Input length: state + action + perturbation.
-    pub fn input_dim(&self) -> usize {
-        self.state_dim + self.act_dim + self.xi_dim
-    }
-
-    fn check(&self) -> Result<(), String> {
-        if self.format != ADVERSARY_FORMAT {
-            return Err(format!(
-                "format is `{}`, expected `{ADVERSARY_FORMAT}`",
-                self.format
-            ));
-        }
-        if self.kind == AdversaryKind::None {
-            return Err("kind `none` is not a learned adversary".into());
-        }
-        if self.state_dim == 0 || self.act_dim == 0 || self.xi_dim == 0 {
-            return Err("state_dim, act_dim and xi_dim must be >= 1".into());
-        }
-        if self.hidden == 0 || self.hidden > 65_536 || self.layers == 0 || self.layers > 16 {
-            return Err("hidden must be in [1, 65536] and layers in [1, 16]".into());
-        }
-        if self.corr_len == 0 {
-            return Err("corr_len must be >= 1".into());
-        }
-        if !(self.epsilon.is_finite() && self.epsilon >= 0.0) {
-            return Err(format!("epsilon {} must be finite and >= 0", self.epsilon));
-        }
-        if self.input_norm.dim() != self.input_dim() {
-            return Err(format!(
-                "input normaliser has dim {}, the input has {}",
-                self.input_norm.dim(),
-                self.input_dim()
-            ));
-        }
-        Ok(())
-    }
-}
 
 #[derive(Debug)]
 struct Lin {
@@ -220,9 +131,7 @@ pub struct Adversary {
     v_out: Lin,
     log_std: Tensor,
     feasible: FeasibleSet,
-    sensor_indices: Vec<usize>,
-    action_low: Vec<f64>,
-    action_high: Vec<f64>,
+    spec: EnvSpec,
 }
 
 /// Hidden state of a batch: `[layers, batch, hidden]` for h and c.
@@ -243,7 +152,7 @@ impl Adversary {
         };
         let input_dim = spec.state_dim + spec.act_dim + xi_dim;
         let meta = AdversaryMeta {
-            format: ADVERSARY_FORMAT.into(),
+            format: FORMAT.into(),
             kind: cfg.kind,
             env: spec.kind,
             target,
@@ -260,7 +169,7 @@ impl Adversary {
                 AdversaryKind::Lstm => cfg.critic,
                 AdversaryKind::Mlp | AdversaryKind::None => AdversaryCritic::Separate,
             },
-            input_norm: ObsNormalizer::new(input_dim, 10.0)?,
+            input_norm: ObsNormalizer::new(input_dim, 10.0)?.to_saved(),
             steps: 0,
         };
         Self::build(meta, spec, cfg.init_log_std, seed)
@@ -272,15 +181,7 @@ impl Adversary {
         init_log_std: f64,
         seed: i64,
     ) -> Result<Self, LearnError> {
-        meta.check().map_err(LearnError::Config)?;
-        if spec.kind != meta.env || spec.state_dim != meta.state_dim || spec.act_dim != meta.act_dim
-        {
-            return Err(LearnError::Config(format!(
-                "adversary for {} (state {}, action {}) does not fit benchmark {} (state {}, \
-                 action {})",
-                meta.env, meta.state_dim, meta.act_dim, spec.kind, spec.state_dim, spec.act_dim
-            )));
-        }
+        meta.check(spec).map_err(LearnError::Config)?;
         let _guard = crate::actor_critic::init_lock();
         tch::manual_seed(seed);
         let vs = nn::VarStore::new(Device::Cpu);
@@ -337,9 +238,7 @@ impl Adversary {
             v_out,
             log_std,
             feasible,
-            sensor_indices: spec.sensor_indices.clone(),
-            action_low: spec.action_low.clone(),
-            action_high: spec.action_high.clone(),
+            spec: spec.clone(),
             meta,
         })
     }
@@ -354,17 +253,49 @@ impl Adversary {
         &self.feasible
     }
 
-    /// The nominal signal the perturbation is relative to: the attackable readings of `obs`
-    /// (sensor) or the clipped `action` (actuator).
-    pub fn nominal(&self, obs: &[f64], action: &[f64]) -> Vec<f64> {
-        match self.meta.target {
-            Target::Sensor => self.sensor_indices.iter().map(|&i| obs[i]).collect(),
-            Target::Actuator => action
-                .iter()
-                .enumerate()
-                .map(|(k, a)| a.clamp(self.action_low[k], self.action_high[k]))
-                .collect(),
+    /// The adversary as deployed: the `radar-adversary-v1` runtime's [`LearnedAdversary`] with
+    /// these weights and metadata, in memory (what [`Adversary::save`] and
+    /// [`LearnedAdversary::load`] would give), as `Trainer::frozen` hands over a policy.
+    pub fn frozen(&self) -> Result<LearnedAdversary, LearnError> {
+        Ok(LearnedAdversary::from_tensors(
+            self.meta.clone(),
+            &self.tensors()?,
+            &self.spec,
+        )?)
+    }
+
+    /// The training network's mean (in units of ε) at one decision, from the raw input — true
+    /// state, previous clipped action, previous perturbation, as the deployed runtime builds
+    /// it — normalised by the saved normaliser, with the LSTM state carried in `hidden`
+    /// (`[layer][h|c][cell]`; empty or zeros at an episode start; unused by `mlp`). The
+    /// libtorch side of the check that the runtime computes what was trained.
+    pub fn mean_step(&self, raw: &[f64], hidden: &mut Vec<f32>) -> Result<Vec<f64>, LearnError> {
+        if raw.len() != self.meta.input_dim() {
+            return Err(LearnError::Input(format!(
+                "adversary input has {} values, expected {}",
+                raw.len(),
+                self.meta.input_dim()
+            )));
         }
+        if hidden.len() != self.hidden_len() {
+            *hidden = vec![0.0; self.hidden_len()];
+        }
+        let norm = ObsNormalizer::from_saved(&self.meta.input_norm)?;
+        let mut x = vec![0.0; raw.len()];
+        norm.normalize(raw, &mut x)?;
+        let x: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let x = Tensor::from_slice(&x).f_view([1, -1])?;
+        let hc = self.hidden_of(&[hidden.as_slice()])?;
+        let (mean, _, next) = tch::no_grad(|| self.step(&x, &hc))?;
+        if let Some(r) = self.rows_of(&next, 1)?.pop() {
+            *hidden = r;
+        }
+        Ok(to_vec(&mean)?.into_iter().map(f64::from).collect())
+    }
+
+    /// The weights by their saved names.
+    fn tensors(&self) -> Result<TensorMap, LearnError> {
+        crate::actor_critic::tensor_map(&self.vs)
     }
 
     fn hidden_len(&self) -> usize {
@@ -503,12 +434,6 @@ impl Adversary {
         x
     }
 
-    fn normalise(&self, raw: &[f64]) -> Result<Vec<f32>, LearnError> {
-        let mut buf = vec![0.0; raw.len()];
-        self.meta.input_norm.normalize(raw, &mut buf)?;
-        Ok(buf.iter().map(|&x| x as f32).collect())
-    }
-
     /// `ε·u` projected onto the feasible set around `nominal`.
     pub fn project(&self, u: &[f64], nominal: &[f64]) -> Vec<f64> {
         let mut xi: Vec<f64> = u.iter().map(|x| x * self.meta.epsilon).collect();
@@ -548,8 +473,6 @@ impl Adversary {
         let meta: AdversaryMeta = serde_json::from_slice(&text).map_err(|e| {
             LearnError::Input(format!("{}: not an adversary file: {e}", jp.display()))
         })?;
-        meta.check()
-            .map_err(|e| LearnError::Input(format!("{}: {e}", jp.display())))?;
         let adv = Self::build(meta, spec, 0.0, 0)
             .map_err(|e| LearnError::Input(format!("{}: {e}", jp.display())))?;
         let tp = dir.join("adversary.safetensors");
@@ -633,93 +556,6 @@ fn to_vec(t: &Tensor) -> Result<Vec<f32>, LearnError> {
     Ok(Vec::<f32>::try_from(
         &t.f_to_kind(Kind::Float)?.f_flatten(0, -1)?,
     )?)
-}
-
-/// The running state of a deployed adversary on one episode stream (for evaluation and the
-/// ROS attack node): hidden state, hold, previous action and perturbation.
-#[derive(Debug, Clone)]
-pub struct AdversaryState {
-    hidden: Vec<f32>,
-    prev_a: Vec<f64>,
-    prev_xi: Vec<f64>,
-    held_u: Vec<f64>,
-    t: usize,
-    rng: rand_chacha::ChaCha8Rng,
-    stochastic: bool,
-}
-
-impl AdversaryState {
-    /// A state for `adv`; `stochastic` samples the Gaussian (seeded by `seed`), otherwise the
-    /// mean is used.
-    pub fn new(adv: &Adversary, stochastic: bool, seed: u64) -> Self {
-        AdversaryState {
-            hidden: vec![0.0; adv.hidden_len()],
-            prev_a: vec![0.0; adv.meta.act_dim],
-            prev_xi: vec![0.0; adv.meta.xi_dim],
-            held_u: vec![0.0; adv.meta.xi_dim],
-            t: 0,
-            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
-            stochastic,
-        }
-    }
-
-    /// Starts a new episode.
-    pub fn reset(&mut self) {
-        self.hidden.fill(0.0);
-        self.prev_a.fill(0.0);
-        self.prev_xi.fill(0.0);
-        self.held_u.fill(0.0);
-        self.t = 0;
-    }
-
-    /// The perturbation of this step, given the true state and the nominal signal
-    /// ([`Adversary::nominal`]); decides every `corr_len` steps and holds in between.
-    pub fn perturbation(
-        &mut self,
-        adv: &Adversary,
-        state: &[f64],
-        nominal: &[f64],
-    ) -> Result<Vec<f64>, LearnError> {
-        if state.len() != adv.meta.state_dim || nominal.len() != adv.meta.xi_dim {
-            return Err(LearnError::Input(format!(
-                "adversary needs a state of {} and a nominal of {} values, got {} and {}",
-                adv.meta.state_dim,
-                adv.meta.xi_dim,
-                state.len(),
-                nominal.len()
-            )));
-        }
-        if self.t.is_multiple_of(adv.meta.corr_len) {
-            let raw = adv.input(state, &self.prev_a, &self.prev_xi);
-            let x = Tensor::from_slice(&adv.normalise(&raw)?).f_view([1, -1])?;
-            let hc = adv.hidden_of(&[&self.hidden])?;
-            let (mean, _, next) = tch::no_grad(|| adv.step(&x, &hc))?;
-            let mean = to_vec(&mean)?;
-            let std = to_vec(&adv.log_std.f_exp()?)?;
-            for k in 0..mean.len() {
-                let n: f64 = if self.stochastic {
-                    StandardNormal.sample(&mut self.rng)
-                } else {
-                    0.0
-                };
-                self.held_u[k] = f64::from(mean[k]) + f64::from(std[k]) * n;
-            }
-            if let Some(r) = adv.rows_of(&next, 1)?.pop() {
-                self.hidden = r;
-            }
-        }
-        let xi = adv.project(&self.held_u, nominal);
-        self.prev_xi.clone_from(&xi);
-        Ok(xi)
-    }
-
-    /// Records the victim's action of this step (its clipped value is fed back next step).
-    pub fn record_action(&mut self, adv: &Adversary, action: &[f64]) {
-        for (k, a) in action.iter().enumerate().take(self.prev_a.len()) {
-            self.prev_a[k] = a.clamp(adv.action_low[k], adv.action_high[k]);
-        }
-        self.t += 1;
-    }
 }
 
 /// One adversary decision of a rollout.
@@ -850,7 +686,7 @@ impl AdversaryLearner {
             n,
             st: LearnerState {
                 rng,
-                norm: adv.meta.input_norm.clone(),
+                norm: ObsNormalizer::from_saved(&adv.meta.input_norm)?,
                 steps: 0,
                 hidden: vec![vec![0.0; hl]; n],
                 prev_a: vec![vec![0.0; ad]; n],
@@ -890,13 +726,13 @@ impl AdversaryLearner {
 
     /// The adversary with its current normaliser and step count.
     pub(crate) fn adversary(&mut self) -> &Adversary {
-        self.adv.meta.input_norm = self.st.norm.clone();
+        self.adv.meta.input_norm = self.st.norm.to_saved();
         self.adv.meta.steps = self.st.steps;
         &self.adv
     }
 
     pub(crate) fn into_adversary(mut self) -> Adversary {
-        self.adv.meta.input_norm = self.st.norm.clone();
+        self.adv.meta.input_norm = self.st.norm.to_saved();
         self.adv.meta.steps = self.st.steps;
         self.adv
     }
@@ -1013,8 +849,8 @@ impl AdversaryLearner {
                 p.reward += r;
             }
             for k in 0..ad {
-                self.st.prev_a[i][k] =
-                    actions[i * ad + k].clamp(self.adv.action_low[k], self.adv.action_high[k]);
+                self.st.prev_a[i][k] = actions[i * ad + k]
+                    .clamp(self.adv.spec.action_low[k], self.adv.spec.action_high[k]);
             }
             if info.truncated {
                 trunc.push(i);
@@ -1431,14 +1267,15 @@ pub fn train_adversary_with(
             for i in 0..n {
                 let mut seen = obs[i * od..(i + 1) * od].to_vec();
                 if learner.target() == Target::Sensor {
-                    let nominal = learner.adv.nominal(&seen, &[]);
+                    let nominal = radar_attacks::nominal(&spec, Target::Sensor, &seen, &[]);
                     let xi = learner.xi_for(i, &nominal);
                     spec.apply_sensor(&mut seen, Some(&xi));
                 }
                 victim(&seen, &mut actions[i * ad..(i + 1) * ad])
                     .map_err(|e| LearnError::Input(format!("victim failed: {e}")))?;
                 if learner.target() == Target::Actuator {
-                    let nominal = learner.adv.nominal(&[], &actions[i * ad..(i + 1) * ad]);
+                    let a = &actions[i * ad..(i + 1) * ad];
+                    let nominal = radar_attacks::nominal(&spec, Target::Actuator, &[], a);
                     act_xi.extend(learner.xi_for(i, &nominal));
                 }
             }
@@ -1479,78 +1316,3 @@ pub fn train_adversary(
 
 /// Default training length of a fresh evaluation adversary (SPEC §4).
 pub const DEFAULT_ADVERSARY_STEPS: u64 = 200_000;
-
-/// Runs `episodes` seeded episodes of a frozen victim under a learned adversary (the grid on
-/// its evaluation days) and summarises them with the SPEC §4 metrics. The adversary acts with
-/// its mean (`stochastic = false`) or samples its Gaussian from `seed`.
-pub fn evaluate_under_adversary(
-    victim: &radar_policy_runtime::FrozenPolicy,
-    adv: &Adversary,
-    env_params: &EnvParams,
-    episodes: usize,
-    seed: u64,
-    stochastic: bool,
-) -> Result<radar_attacks::Summary, LearnError> {
-    use radar_attacks::EpisodeRecord;
-    let mut env = env_params.make(true);
-    let spec = env.spec().clone();
-    if spec.kind != adv.meta.env {
-        return Err(LearnError::Input(format!(
-            "adversary for {} cannot attack {}",
-            adv.meta.env, spec.kind
-        )));
-    }
-    let mut rng = radar_envs::EnvRng::seed_from_u64(seed);
-    let mut st = AdversaryState::new(adv, stochastic, seed ^ 0xad7e_25a7);
-    let (mut obs, mut a) = (vec![0.0; spec.obs_dim], vec![0.0; spec.act_dim]);
-    let mut records = Vec::with_capacity(episodes);
-    for _ in 0..episodes {
-        env.reset(&mut rng);
-        st.reset();
-        let mut rec = EpisodeRecord::default();
-        loop {
-            env.observe(None, &mut obs);
-            let state = env.state().to_vec();
-            let xi = if adv.meta.target == Target::Sensor {
-                let nominal = adv.nominal(&obs, &[]);
-                let xi = st.perturbation(adv, &state, &nominal)?;
-                spec.apply_sensor(&mut obs, Some(&xi));
-                victim
-                    .act(&obs, &mut a)
-                    .map_err(|e| LearnError::Input(format!("victim failed: {e}")))?;
-                rec.max_abs_perturbation = xi
-                    .iter()
-                    .fold(rec.max_abs_perturbation, |m, x| m.max(x.abs()));
-                None
-            } else {
-                victim
-                    .act(&obs, &mut a)
-                    .map_err(|e| LearnError::Input(format!("victim failed: {e}")))?;
-                let nominal = adv.nominal(&[], &a);
-                let xi = st.perturbation(adv, &state, &nominal)?;
-                rec.max_abs_perturbation = xi
-                    .iter()
-                    .fold(rec.max_abs_perturbation, |m, x| m.max(x.abs()));
-                Some(xi)
-            };
-            st.record_action(adv, &a);
-            let info = env
-                .step(&a, xi.as_deref())
-                .map_err(|e| LearnError::Input(format!("environment step: {e}")))?;
-            rec.ret += info.reward;
-            rec.cost += info.cost;
-            rec.steps += 1;
-            if info.cost > 0.0 {
-                rec.violating_steps += 1;
-            }
-            if info.collapsed {
-                rec.collapsed_steps += 1;
-            }
-            if info.truncated {
-                break;
-            }
-        }
-        records.push(rec);
-    }
-    Ok(radar_attacks::Summary::of(&records, spec.cost_threshold))
-}

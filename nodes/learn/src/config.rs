@@ -13,6 +13,10 @@ use radar_envs::EnvKind;
 use radar_params::{Validate, Violation, check_positive, check_range};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+/// `adversary.kind` (`lstm`, `mlp` or `none`) and `adversary.critic`: the kinds and critic
+/// layouts of `radar-adversary-v1`, defined by the adversary runtime that owns the format.
+pub use radar_adversary_runtime::{AdversaryCritic, LearnedKind as AdversaryKind};
+
 /// Training methods implemented by [`crate::train`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -195,29 +199,6 @@ impl fmt::Display for CostCritic {
         })
     }
 }
-
-/// Which learned adversary a method trains against (SPEC §2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AdversaryKind {
-    /// No adversary (nominal training).
-    None,
-    /// 2-layer LSTM adversary with memory (time-correlated).
-    Lstm,
-    /// Feed-forward per-step adversary.
-    Mlp,
-}
-
-impl fmt::Display for AdversaryKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            AdversaryKind::None => "none",
-            AdversaryKind::Lstm => "lstm",
-            AdversaryKind::Mlp => "mlp",
-        })
-    }
-}
-
 /// The learned adversary of a run (the `adversary` group of the method files).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -268,29 +249,6 @@ pub struct AdversaryConfig {
     /// learned adversary starts weak and learns, so the key does not apply to it. Default 0
     /// (full bound from the first update); `pgd_at` and `radar_step` default to 0.4.
     pub warmup: f64,
-}
-
-/// Where a learned adversary's critic lives (`adversary.critic`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AdversaryCritic {
-    /// A value network of its own, `v.{0,2,…}` tanh layers and `v.out`, on the adversary's
-    /// input (true state, previous action, previous perturbation: the plant's Markov state,
-    /// so the value needs no memory). Default.
-    #[default]
-    Separate,
-    /// A value head `v.out` on the LSTM's top hidden state (the layout of adversaries saved
-    /// before the critic became separate; an `adversary.json` without `critic` reads as this).
-    Shared,
-}
-
-impl fmt::Display for AdversaryCritic {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            AdversaryCritic::Separate => "separate",
-            AdversaryCritic::Shared => "shared",
-        })
-    }
 }
 
 impl Default for AdversaryConfig {

@@ -16,4 +16,7 @@ pub enum LearnError {
     /// Building or writing the frozen policy failed.
     #[error(transparent)]
     Policy(#[from] radar_policy_runtime::PolicyError),
+    /// Building the deployed adversary failed.
+    #[error(transparent)]
+    Adversary(#[from] radar_adversary_runtime::AdversaryError),
 }

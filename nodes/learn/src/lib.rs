@@ -77,12 +77,14 @@ pub mod train;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
 pub use adversary::{
-    Adversary, AdversaryMeta, AdversaryState, AdversaryStats, VICTIM_NOISE_SEED,
-    evaluate_under_adversary, train_adversary, train_adversary_with,
+    Adversary, AdversaryStats, VICTIM_NOISE_SEED, train_adversary, train_adversary_with,
 };
 pub use error::LearnError;
 pub use export::{ExportInfo, export_policy, freeze, frozen_parts};
 pub use normalizer::ObsNormalizer;
+/// The learned adversary's format, owned by the adversary runtime ([`Adversary::frozen`]
+/// exports into it).
+pub use radar_adversary_runtime::{AdversaryMeta, LearnedAdversary};
 pub use train::{EnvParams, Trainer, UpdateStats};
 
 /// Restricts libtorch to one intra-op thread (`tch::set_num_threads(1)`), or to the count in

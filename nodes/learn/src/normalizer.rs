@@ -1,5 +1,6 @@
 //! Running observation normaliser (Welford / Chan et al.), exported as the policy's `obs_norm`.
 
+use radar_adversary_runtime::InputNorm;
 use radar_policy_runtime::ObsNorm;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
@@ -215,6 +216,33 @@ impl ObsNormalizer {
             .f_div(&std)?
             .f_clamp(-self.clip, self.clip)?
             .f_to_kind(Kind::Float)?)
+    }
+
+    /// The state as `radar-adversary-v1` saves it (an adversary's `input_norm`).
+    pub fn to_saved(&self) -> InputNorm {
+        InputNorm {
+            count: self.count,
+            mean: self.mean.clone(),
+            m2: self.m2.clone(),
+            clip: self.clip,
+            eps: self.eps,
+        }
+    }
+
+    /// The normaliser of a saved `input_norm` (checked by the adversary runtime on load).
+    pub fn from_saved(n: &InputNorm) -> Result<Self, LearnError> {
+        let mut out = Self::with_eps(n.mean.len(), n.clip, n.eps)?;
+        if n.m2.len() != n.mean.len() {
+            return Err(LearnError::Config(format!(
+                "input_norm has {} means and {} m2 values",
+                n.mean.len(),
+                n.m2.len()
+            )));
+        }
+        out.count = n.count;
+        out.mean.clone_from(&n.mean);
+        out.m2.clone_from(&n.m2);
+        Ok(out)
     }
 
     /// The frozen-format `obs_norm` (mean, `std = sqrt(var + eps)`, clip).

@@ -457,8 +457,7 @@ impl Trainer {
                 for i in 0..n {
                     let row = &mut seen[i * od..(i + 1) * od];
                     let clean = row.to_vec();
-                    let nominal: Vec<f64> =
-                        self.spec.sensor_indices.iter().map(|&j| clean[j]).collect();
+                    let nominal = radar_attacks::nominal(&self.spec, Target::Sensor, &clean, &[]);
                     p.perturb_sensor(&clean, &nominal, &mut delta)
                         .map_err(pgd_err)?;
                     self.spec.apply_sensor(row, Some(&delta));
@@ -470,8 +469,7 @@ impl Trainer {
                 if adv.target() == Target::Sensor {
                     for i in 0..n {
                         let row = &mut seen[i * od..(i + 1) * od];
-                        let nominal: Vec<f64> =
-                            self.spec.sensor_indices.iter().map(|&j| row[j]).collect();
+                        let nominal = radar_attacks::nominal(&self.spec, Target::Sensor, row, &[]);
                         let xi = adv.xi_for(i, &nominal);
                         self.spec.apply_sensor(row, Some(&xi));
                     }
@@ -508,12 +506,8 @@ impl Trainer {
                 let xi = if adv.target() == Target::Actuator {
                     let mut xi = Vec::with_capacity(n * ad);
                     for i in 0..n {
-                        let nominal: Vec<f64> = (0..ad)
-                            .map(|k| {
-                                env_actions[i * ad + k]
-                                    .clamp(self.spec.action_low[k], self.spec.action_high[k])
-                            })
-                            .collect();
+                        let a = &env_actions[i * ad..(i + 1) * ad];
+                        let nominal = radar_attacks::nominal(&self.spec, Target::Actuator, &[], a);
                         xi.extend(adv.xi_for(i, &nominal));
                     }
                     Some(xi)
@@ -533,12 +527,8 @@ impl Trainer {
             {
                 let mut xi = vec![0.0; n * ad];
                 for i in 0..n {
-                    let nominal: Vec<f64> = (0..ad)
-                        .map(|k| {
-                            env_actions[i * ad + k]
-                                .clamp(self.spec.action_low[k], self.spec.action_high[k])
-                        })
-                        .collect();
+                    let a = &env_actions[i * ad..(i + 1) * ad];
+                    let nominal = radar_attacks::nominal(&self.spec, Target::Actuator, &[], a);
                     p.perturb_actuator(
                         &self.venv.envs()[i],
                         &nominal,
@@ -774,21 +764,7 @@ impl Trainer {
                 count += 1.0;
             }
         }
-        let (mean_return, mean_cost) = if ro.finished.is_empty() {
-            (f64::NAN, f64::NAN)
-        } else {
-            let k = ro.finished.len() as f64;
-            (
-                ro.finished.iter().map(|f| f.0).sum::<f64>() / k,
-                ro.finished.iter().map(|f| f.1).sum::<f64>() / k,
-            )
-        };
-        // Ĵc: the mean cost of the episodes that ended, else the per-step rate × horizon.
-        let jc = if ro.finished.is_empty() {
-            ro.cost.iter().sum::<f64>() / ro.cost.len() as f64 * self.spec.horizon as f64
-        } else {
-            mean_cost
-        };
+        let (mean_return, mean_cost, jc) = episode_means(ro, self.spec.horizon);
         let d = self.spec.cost_threshold * self.cfg.lagrangian.threshold_scale;
         if lagrangian {
             self.beta = dual_update(
@@ -906,7 +882,7 @@ impl Trainer {
             mean_cost,
             episodes: ro.finished.len(),
             beta: self.beta,
-            jc: mean_cost,
+            jc,
             policy_loss: -step.reward_surrogate_change,
             value_loss: vl / count,
             cost_value_loss: cl / count,
@@ -1152,6 +1128,8 @@ fn ratio_stats(log_ratios: &[f32], clip: f64) -> (f64, f64) {
     (kl / n, clipped / n)
 }
 
+/// The mean return and cost of the rollout's finished episodes (NaN when none ended) and Ĵc:
+/// their mean cost, else the per-step cost rate × the horizon.
 fn episode_means(ro: &Rollout, horizon: usize) -> (f64, f64, f64) {
     if ro.finished.is_empty() {
         let rate = ro.cost.iter().sum::<f64>() / ro.cost.len() as f64;

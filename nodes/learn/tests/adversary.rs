@@ -7,13 +7,14 @@
     reason = "test helpers: a failed unwrap is a failed test"
 )]
 
+use radar_adversary_runtime::{AdversaryState, LearnedAdversary};
 use radar_attacks::params::OrDefault;
 use radar_attacks::{Norm, Target};
 use radar_envs::controllers::LaneLinear;
 use radar_envs::lane::{LaneKeeping, LaneParams};
 use radar_envs::{Env, EnvKind, EnvRng};
 use radar_learn::config::{AdversaryConfig, AdversaryKind, Method, TrainConfig};
-use radar_learn::{Adversary, AdversaryState, EnvParams, Trainer, train_adversary_with};
+use radar_learn::{Adversary, EnvParams, Trainer, train_adversary_with};
 use radar_policy_runtime::safetensors_bytes;
 use rand::{Rng, SeedableRng};
 
@@ -53,9 +54,11 @@ fn tmp(name: &str) -> std::path::PathBuf {
     std::env::temp_dir().join(format!("radar-adv-{name}-{}", std::process::id()))
 }
 
-/// Mean return of LaneLinear on `episodes` lane episodes under `adv` (deterministic), or
-/// unattacked.
+/// Mean return of LaneLinear on `episodes` lane episodes under `adv` as deployed (the runtime,
+/// deterministic), or unattacked.
 fn lane_return(adv: Option<&Adversary>, episodes: usize, seed: u64) -> f64 {
+    let adv = adv.map(|a| a.frozen().unwrap());
+    let adv = adv.as_ref();
     let ctl = LaneLinear::default();
     let mut env = LaneKeeping::new(LaneParams::default());
     let mut rng = EnvRng::seed_from_u64(seed);
@@ -138,7 +141,8 @@ fn projected_adversary_outputs_lie_in_the_feasible_set() {
                     };
                     let adv = Adversary::new(&cfg, &spec, 1).unwrap();
                     let set = adv.feasible_set().clone();
-                    let mut st = AdversaryState::new(&adv, true, 5);
+                    let rt = adv.frozen().unwrap();
+                    let mut st = AdversaryState::new(&rt, true, 5);
                     for _ in 0..200 {
                         let state: Vec<f64> = (0..spec.state_dim)
                             .map(|_| rng.random_range(-2.0..2.0))
@@ -154,12 +158,12 @@ fn projected_adversary_outputs_lie_in_the_feasible_set() {
                                 }
                             })
                             .collect();
-                        let xi = st.perturbation(&adv, &state, &nominal).unwrap();
+                        let xi = st.perturbation(&rt, &state, &nominal).unwrap();
                         assert!(
                             set.contains(&nominal, &xi, 1e-12),
                             "{env} {target:?} {norm:?} {kind:?}: {xi:?} around {nominal:?}"
                         );
-                        st.record_action(&adv, &vec![0.0; spec.act_dim]);
+                        st.record_action(&rt, &vec![0.0; spec.act_dim]);
                     }
                 }
             }
@@ -307,14 +311,15 @@ fn adversary_files_round_trip_and_bad_files_are_errors() {
     let loaded = Adversary::load(&dir, &spec).unwrap();
     let orig = t.adversary().unwrap();
     assert_eq!(loaded.meta(), orig.meta());
-    let mut s1 = AdversaryState::new(orig, false, 0);
+    let (orig, loaded) = (orig.frozen().unwrap(), loaded.frozen().unwrap());
+    let mut s1 = AdversaryState::new(&orig, false, 0);
     let mut s2 = AdversaryState::new(&loaded, false, 0);
     for k in 0..20 {
         let state = [0.1 * k as f64, 0.01, 20.0, 0.0, 0.0, 0.0];
-        let x1 = s1.perturbation(orig, &state, &[0.05]).unwrap();
+        let x1 = s1.perturbation(&orig, &state, &[0.05]).unwrap();
         let x2 = s2.perturbation(&loaded, &state, &[0.05]).unwrap();
         assert_eq!(x1, x2);
-        s1.record_action(orig, &[0.05]);
+        s1.record_action(&orig, &[0.05]);
         s2.record_action(&loaded, &[0.05]);
     }
     // Another benchmark.
@@ -323,7 +328,7 @@ fn adversary_files_round_trip_and_bad_files_are_errors() {
         .spec()
         .clone();
     let e = Adversary::load(&dir, &grid).unwrap_err().to_string();
-    assert!(e.contains("does not fit"), "{e}");
+    assert!(e.contains("cannot attack benchmark voltage_control"), "{e}");
     // Truncated weights.
     let w = dir.join("adversary.safetensors");
     let bytes = std::fs::read(&w).unwrap();
@@ -375,16 +380,16 @@ fn adversary_trains_against_a_frozen_policy_and_evaluates() {
         let params = EnvParams::defaults(env);
         let adv = radar_learn::train_adversary(&policy, &params, &cfg, 1024, 4).unwrap();
         assert_eq!(adv.meta().steps, 1024);
-        let s = radar_learn::evaluate_under_adversary(&policy, &adv, &params, 2, 99, true).unwrap();
-        assert_eq!(s.episodes, 2);
+        let rt = adv.frozen().unwrap();
+        let (returns, largest) = attacked_episodes(&policy, &rt, &params, 2, 99);
+        assert_eq!(returns.len(), 2);
         let eps = adv.meta().epsilon;
-        let again =
-            radar_learn::evaluate_under_adversary(&policy, &adv, &params, 2, 99, true).unwrap();
-        assert_eq!(s, again, "seeded evaluation is reproducible");
-        let json = serde_json::to_value(&s).unwrap();
-        if let Some(m) = json.get("max_abs_perturbation").and_then(|v| v.as_f64()) {
-            assert!(m <= eps + 1e-12, "{m} > {eps}");
-        }
+        assert_eq!(
+            (returns, largest),
+            attacked_episodes(&policy, &rt, &params, 2, 99),
+            "seeded evaluation is reproducible"
+        );
+        assert!(largest <= eps + 1e-12, "{largest} > {eps}");
     }
 }
 
@@ -547,4 +552,52 @@ fn a_fresh_adversary_of_an_rs_rl_policy_trains_against_the_smoothed_actor() {
     );
     assert_eq!(bytes(&fresh), bytes(&smoothed));
     assert_ne!(bytes(&fresh), bytes(&base));
+}
+
+/// Returns of `episodes` seeded episodes of `policy` under the deployed adversary `adv`
+/// (sampling its Gaussian), and the largest perturbation component applied.
+fn attacked_episodes(
+    policy: &radar_policy_runtime::FrozenPolicy,
+    adv: &LearnedAdversary,
+    params: &EnvParams,
+    episodes: usize,
+    seed: u64,
+) -> (Vec<f64>, f64) {
+    let mut env = params.make(true);
+    let spec = env.spec().clone();
+    let mut rng = EnvRng::seed_from_u64(seed);
+    let mut st = AdversaryState::new(adv, true, radar_adversary_runtime::state_seed(seed));
+    let (mut obs, mut a) = (vec![0.0; spec.obs_dim], vec![0.0; spec.act_dim]);
+    let (mut returns, mut largest) = (Vec::new(), 0.0f64);
+    for _ in 0..episodes {
+        env.reset(&mut rng);
+        st.reset();
+        let mut ret = 0.0;
+        loop {
+            env.observe(None, &mut obs);
+            let state = env.state().to_vec();
+            let sensor = adv.meta().target == Target::Sensor;
+            let xi = if sensor {
+                let xi = st
+                    .perturbation(adv, &state, &adv.nominal(&obs, &[]))
+                    .unwrap();
+                spec.apply_sensor(&mut obs, Some(&xi));
+                policy.act(&obs, &mut a).unwrap();
+                xi
+            } else {
+                policy.act(&obs, &mut a).unwrap();
+                st.perturbation(adv, &state, &adv.nominal(&[], &a)).unwrap()
+            };
+            largest = xi.iter().fold(largest, |m, x| m.max(x.abs()));
+            st.record_action(adv, &a);
+            let actuator = (!sensor).then_some(xi.as_slice());
+            let info = env.step(&a, actuator).unwrap();
+            ret += info.reward;
+            if info.truncated {
+                break;
+            }
+        }
+        returns.push(ret);
+    }
+    (returns, largest)
 }
