@@ -33,9 +33,12 @@ pub struct DemoArgs {
     /// adversary or `bias` took more from each policy.
     #[arg(long, default_value_t = 100_000)]
     adversary_steps: u64,
-    /// Episodes per evaluation (per benchmark and attack with --builtin).
-    #[arg(long, default_value_t = 5)]
-    episodes: usize,
+    /// Episodes per evaluation [default: 20 for the full demo, 5 per benchmark and attack with
+    /// --builtin]. The full demo compares the learned adversary with `bias` on these episodes:
+    /// over 5, one 100 000-step adversary took less than `bias` from the demo's PPO policy
+    /// (80.1 left against 74.7) that over 20 took more (35.3 against 48.2).
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Seed of the episodes and the attacks.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -80,8 +83,18 @@ where
     Ok(Summary::of(&records, env.spec().cost_threshold))
 }
 
+/// The full demo's episodes per evaluation when `--episodes` is not given.
+const FULL_EPISODES: usize = 20;
+/// `--builtin`'s episodes per benchmark and attack when `--episodes` is not given.
+const BUILTIN_EPISODES: usize = 5;
+
 pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    let episodes = a.episodes.unwrap_or(if a.builtin {
+        BUILTIN_EPISODES
+    } else {
+        FULL_EPISODES
+    });
+    anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     anyhow::ensure!(a.corr_len > 0, "--corr-len must be at least 1");
     if !a.builtin {
         anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
@@ -93,7 +106,7 @@ pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
             out: a.out.clone(),
             steps: a.steps,
             adversary_steps: a.adversary_steps,
-            episodes: a.episodes,
+            episodes,
             seed: a.seed,
             corr_len: a.corr_len,
         })?;
@@ -113,7 +126,7 @@ pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
             &mut lane,
             &mut |o: &[f64], u: &mut [f64]| lane_ctl.act(o, u),
             &spec,
-            a.episodes,
+            episodes,
             a.seed,
         )?;
         rows.push(Row {
@@ -132,7 +145,7 @@ pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
             &mut grid,
             &mut |o: &[f64], u: &mut [f64]| grid_ctl.act(o, u),
             &spec,
-            a.episodes,
+            episodes,
             a.seed,
         )?;
         rows.push(Row {
@@ -174,7 +187,7 @@ pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
     }
     println!(
         "\n{} episodes per row, seed {}; random attack held for L = {} steps; the grid plays its evaluation days.",
-        a.episodes, a.seed, a.corr_len
+        episodes, a.seed, a.corr_len
     );
     if let Some(path) = &a.json {
         write_json(path, &rows)?;
