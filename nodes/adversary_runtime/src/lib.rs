@@ -38,8 +38,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use radar_attacks::{FeasibleSet, Norm, Target};
-use radar_envs::{EnvKind, EnvSpec};
+use radar_attacks::{
+    AttackError, AttackKind, AttackSpec, Context, EpisodeAttack, FeasibleSet, Norm, Target,
+};
+use radar_envs::{Env, EnvKind, EnvSpec};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use safetensors::{Dtype, SafeTensors};
@@ -709,6 +711,80 @@ impl AdversaryState {
             self.prev_a[k] = a.clamp(adv.spec.action_low[k], adv.spec.action_high[k]);
         }
         self.t += 1;
+    }
+}
+
+/// A saved adversary as an attack of the one in-process closed loop
+/// ([`radar_attacks::run_episode_with`] and [`radar_attacks::evaluate_with`]): each step it
+/// decides from the plant's true state (every L steps, holding in between), projects around
+/// the loop's nominal signal and is told the victim's command ([`EpisodeAttack::acted`]) to
+/// feed it back — what the graph's attack node does, bit for bit.
+#[derive(Debug, Clone)]
+pub struct LearnedAttack {
+    adv: LearnedAdversary,
+    state: AdversaryState,
+    spec: AttackSpec,
+}
+
+impl LearnedAttack {
+    /// The attack of `adv`, deterministic (its mean) or sampling from the stream of an
+    /// evaluation seeded with `seed` ([`state_seed`]).
+    pub fn new(adv: LearnedAdversary, stochastic: bool, seed: u64) -> Self {
+        let m = adv.meta();
+        let spec = AttackSpec {
+            // Not one of radar-attacks' kinds: the loop reads the target, bound and L.
+            kind: AttackKind::None,
+            target: m.target,
+            epsilon: m.epsilon,
+            norm: m.norm,
+            corr_len: m.corr_len,
+            probe_steps: 0,
+        };
+        let state = AdversaryState::new(&adv, stochastic, state_seed(seed));
+        LearnedAttack { adv, state, spec }
+    }
+
+    /// The adversary.
+    pub fn adversary(&self) -> &LearnedAdversary {
+        &self.adv
+    }
+}
+
+impl<E: Env> EpisodeAttack<E> for LearnedAttack {
+    fn spec(&self) -> &AttackSpec {
+        &self.spec
+    }
+
+    fn dim(&self) -> usize {
+        self.adv.meta().xi_dim
+    }
+
+    fn start(
+        &mut self,
+        _env: &E,
+        _policy: &mut dyn FnMut(&[f64], &mut [f64]),
+    ) -> Result<(), AttackError> {
+        self.state.reset();
+        Ok(())
+    }
+
+    fn choose(
+        &mut self,
+        _env: &E,
+        _obs: &[f64],
+        ctx: &Context<'_>,
+        out: &mut [f64],
+    ) -> Result<(), AttackError> {
+        let xi = self
+            .state
+            .perturbation(&self.adv, ctx.state, ctx.nominal)
+            .map_err(|e| AttackError::Failed(e.to_string()))?;
+        out.copy_from_slice(&xi);
+        Ok(())
+    }
+
+    fn acted(&mut self, action: &[f64]) {
+        self.state.record_action(&self.adv, action);
     }
 }
 

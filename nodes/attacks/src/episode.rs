@@ -85,6 +85,11 @@ pub trait EpisodeAttack<E: Env> {
         ctx: &Context<'_>,
         out: &mut [f64],
     ) -> Result<(), AttackError>;
+
+    /// Told the victim's command of this step once this step's perturbation is chosen, just
+    /// before the plant steps (a learned adversary feeds it back into its next decision). The
+    /// default ignores it.
+    fn acted(&mut self, _action: &[f64]) {}
 }
 
 impl<E: Env + Clone> EpisodeAttack<E> for Attack {
@@ -216,7 +221,7 @@ where
             false
         };
         policy(&obs, &mut action);
-        let info = if target == Target::Actuator {
+        if target == Target::Actuator {
             for (k, c) in clipped.iter_mut().enumerate() {
                 *c = action[k].clamp(spec.action_low[k], spec.action_high[k]);
             }
@@ -226,6 +231,9 @@ where
                 nominal: &clipped,
             };
             attack.choose(env, &obs, &ctx, &mut xi)?;
+        }
+        attack.acted(&action);
+        let info = if target == Target::Actuator {
             env.step(&action, Some(&xi))?
         } else {
             env.step(&action, None)?

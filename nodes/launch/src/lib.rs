@@ -23,8 +23,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use radar_adversary_runtime::{AdversaryState, LearnedAdversary};
-use radar_attacks::{AttackSpec, EpisodeRecord, Norm, Summary, Target};
+use radar_adversary_runtime::{LearnedAdversary, LearnedAttack};
+use radar_attacks::{AttackSpec, EpisodeRecord, Norm, Summary};
 use radar_envs::{Env, EnvRng, EnvSpec};
 use radar_msgs::{EpisodeSummary, topics};
 use radar_node_runtime::{Node, NodeOptions};
@@ -163,13 +163,27 @@ pub fn eval_in_process(
         .map(|p| p.display().to_string())
         .unwrap_or_default();
     let mut env = radar_sim_node::build_env(env, &params).map_err(LaunchError::Input)?;
-    // Like the policy node: a failing policy is logged once and answered with zeros, so the
-    // in-process result stays what the graph does.
+    radar_attacks::evaluate(
+        &mut env,
+        node_actor(policy, seed),
+        attack,
+        episodes as usize,
+        seed,
+    )
+    .map_err(|e| LaunchError::Input(e.to_string()))
+}
+
+/// The policy as the policy node runs it: deployed (a smoothed `rs_rl` policy draws the
+/// node's noise stream of evaluation seed `seed`), a failure answered with zeros and logged
+/// once, so the in-process result stays what the graph does.
+fn node_actor(
+    policy: &FrozenPolicy,
+    seed: u64,
+) -> impl FnMut(&[f64], &mut [f64]) -> Result<(), String> + '_ {
+    let mut actor = policy.deployed(seed);
     let mut warned = false;
-    // A smoothed (rs_rl) policy acts as deployed, with the policy node's noise stream.
-    let mut noise = radar_policy_runtime::deployment_noise(seed);
-    let act = |o: &[f64], a: &mut [f64]| {
-        if let Err(e) = policy.act_deployed(o, &mut noise, a) {
+    move |o, a| {
+        if let Err(e) = actor.act(o, a) {
             a.fill(0.0);
             if !warned {
                 log::warn!("policy failed during evaluation (zeros sent): {e}");
@@ -177,9 +191,7 @@ pub fn eval_in_process(
             }
         }
         Ok(())
-    };
-    radar_attacks::evaluate(&mut env, act, attack, episodes as usize, seed)
-        .map_err(|e| LaunchError::Input(e.to_string()))
+    }
 }
 
 /// The in-process closed loop of a saved learned adversary (`adversary_dir`) with the graph's
@@ -222,72 +234,18 @@ pub fn eval_learned_in_process_observed(
         .map(|p| p.display().to_string())
         .unwrap_or_default();
     let mut env = radar_sim_node::build_env(env, &params).map_err(LaunchError::Input)?;
-    let spec = env.spec().clone();
-    let adv = LearnedAdversary::load(adversary_dir, &spec)
+    let adv = LearnedAdversary::load(adversary_dir, env.spec())
         .map_err(|e| LaunchError::Input(e.to_string()))?;
-    let target = adv.meta().target;
-    let mut st = AdversaryState::new(&adv, false, radar_adversary_runtime::state_seed(seed));
-    let mut rng = EnvRng::seed_from_u64(seed);
-    let (mut obs, mut a) = (vec![0.0; spec.obs_dim], vec![0.0; spec.act_dim]);
-    let mut warned = false;
-    let mut noise = radar_policy_runtime::deployment_noise(seed);
-    let mut act = |o: &[f64], a: &mut [f64]| {
-        if let Err(e) = policy.act_deployed(o, &mut noise, a) {
-            a.fill(0.0);
-            if !warned {
-                log::warn!("policy failed during evaluation (zeros sent): {e}");
-                warned = true;
-            }
-        }
-    };
-    let input = |e: String| LaunchError::Input(e);
-    let mut records = Vec::with_capacity(episodes as usize);
-    for episode in 0..episodes {
-        env.reset(&mut rng);
-        st.reset();
-        let mut rec = EpisodeRecord::default();
-        loop {
-            env.observe(None, &mut obs);
-            let xi = if target == Target::Sensor {
-                let nominal = adv.nominal(&obs, &[]);
-                let xi = st
-                    .perturbation(&adv, env.state(), &nominal)
-                    .map_err(|e| input(e.to_string()))?;
-                spec.apply_sensor(&mut obs, Some(&xi));
-                act(&obs, &mut a);
-                rec.max_abs_perturbation = xi
-                    .iter()
-                    .fold(rec.max_abs_perturbation, |m, x| m.max(x.abs()));
-                None
-            } else {
-                act(&obs, &mut a);
-                let nominal = adv.nominal(&[], &a);
-                let xi = st
-                    .perturbation(&adv, env.state(), &nominal)
-                    .map_err(|e| input(e.to_string()))?;
-                rec.max_abs_perturbation = xi
-                    .iter()
-                    .fold(rec.max_abs_perturbation, |m, x| m.max(x.abs()));
-                Some(xi)
-            };
-            st.record_action(&adv, &a);
-            let step = env.t();
-            let info = env
-                .step(&a, xi.as_deref())
-                .map_err(|e| input(format!("environment step: {e}")))?;
-            observer(episode, step, env.state(), &info);
-            rec.ret += info.reward;
-            rec.cost += info.cost;
-            rec.steps += 1;
-            rec.violating_steps += usize::from(info.cost > 0.0);
-            rec.collapsed_steps += usize::from(info.collapsed);
-            if info.truncated {
-                break;
-            }
-        }
-        records.push(rec);
-    }
-    Ok((Summary::of(&records, spec.cost_threshold), records))
+    let mut attack = LearnedAttack::new(adv, false, seed);
+    radar_attacks::evaluate_with_observed(
+        &mut env,
+        node_actor(policy, seed),
+        &mut attack,
+        episodes as usize,
+        seed,
+        |episode, view| observer(episode as u32, view.step, view.state, view.info),
+    )
+    .map_err(|e| LaunchError::Input(e.to_string()))
 }
 
 fn norm_str(n: Norm) -> &'static str {
