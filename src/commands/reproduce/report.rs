@@ -1136,6 +1136,19 @@ mod tests {
     use super::*;
     use crate::commands::reproduce::plan::{Profile, ProfileName, build};
 
+    impl<'a> Results<'a> {
+        /// No run of `plan` done yet.
+        fn empty(plan: &'a Plan) -> Self {
+            Results {
+                plan,
+                status: BTreeMap::new(),
+                evals: BTreeMap::new(),
+                trains: BTreeMap::new(),
+                unreadable: Vec::new(),
+            }
+        }
+    }
+
     fn metrics(return_mean: f64) -> EvalMetrics {
         EvalMetrics {
             return_mean,
@@ -1152,13 +1165,7 @@ mod tests {
     #[test]
     fn the_strongest_attack_is_the_minimum_over_every_time_correlated_evaluation() {
         let plan = build(&Profile::builtin(ProfileName::Smoke));
-        let mut res = Results {
-            plan: &plan,
-            status: BTreeMap::new(),
-            evals: BTreeMap::new(),
-            trains: BTreeMap::new(),
-            unreadable: Vec::new(),
-        };
+        let mut res = Results::empty(&plan);
         let tags = res.correlated_tags("lane_keeping", "ppo");
         for a in CORRELATED_ATTACKS {
             assert!(tags.contains(&format!("{a}-L{MAIN_CORR_LEN}")), "{tags:?}");
@@ -1214,13 +1221,7 @@ mod tests {
             steps_per_second: 4096.0,
             peak_rss_bytes: 0.0,
         };
-        let mut res = Results {
-            plan: &plan,
-            status: BTreeMap::new(),
-            evals: BTreeMap::new(),
-            trains: BTreeMap::new(),
-            unreadable: Vec::new(),
-        };
+        let mut res = Results::empty(&plan);
         for id in [
             "train/lane_keeping/radar/s1",
             "train/lane_keeping/radar/s2",
