@@ -28,10 +28,12 @@
 //! deterministic) is held for L steps, and each step `ξ = ε·u` is projected onto the
 //! [`FeasibleSet`] around the current nominal signal. Arithmetic is in f64 on the f32 weights.
 //!
-//! Evaluation (in process and in the graph) uses the mean, as
-//! `radar_learn::evaluate_under_adversary` does; [`AdversaryState::new`] can also sample, from
-//! its own seeded ChaCha8 stream (one standard normal per component per decision, the draw
-//! order of the training code).
+//! Evaluation (in process through [`LearnedAttack`] and in the graph's attack node) uses the
+//! mean; [`AdversaryState::new`] can also sample, from its own seeded ChaCha8 stream (one
+//! standard normal per component per decision, the draw order of the training code).
+//!
+//! This crate owns the format: the learning code (`radar-learn`) builds its metadata in
+//! [`AdversaryMeta`] and exports into [`LearnedAdversary::from_tensors`].
 
 #![warn(missing_docs)]
 
@@ -53,8 +55,8 @@ pub const FORMAT: &str = "radar-adversary-v1";
 pub const JSON_FILE: &str = "adversary.json";
 /// The weights file of a saved adversary.
 pub const WEIGHTS_FILE: &str = "adversary.safetensors";
-/// Mixed into an evaluation seed to seed the adversary's sampling stream
-/// (`radar_learn::evaluate_under_adversary`'s convention): see [`state_seed`].
+/// Mixed into an evaluation seed to seed the adversary's sampling stream: see
+/// [`state_seed`].
 pub const STATE_SEED_MIX: u64 = 0xad7e_25a7;
 
 /// The seed of the adversary's own stream in an evaluation seeded with `seed`.

@@ -52,8 +52,9 @@
 //!   (Gaussian observation noise, exported smoothed, with the certificate of [`smoothing`]).
 //! * [`Adversary`] ([`adversary`] module): the learned `lstm` / `mlp` adversaries of SPEC §2,
 //!   saved as `adversary.json` + `adversary.safetensors` ([`Adversary::save`],
-//!   [`Adversary::load`]), run step by step with [`AdversaryState`], trained against a frozen
-//!   victim with [`train_adversary`] / [`train_adversary_with`].
+//!   [`Adversary::load`]) in the format the adversary runtime owns and deployed through it
+//!   ([`Adversary::frozen`] → [`LearnedAdversary`]), trained against a frozen victim with
+//!   [`train_adversary`] / [`train_adversary_with`].
 //! * [`torch_single_thread`]: one intra-op thread (see there for why).
 //!
 //! # Building
