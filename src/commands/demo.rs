@@ -6,13 +6,12 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use clap::Args;
-use radar_attacks::{Attack, AttackKind, AttackSpec, Summary, run_episode};
+use radar_attacks::{AttackKind, AttackSpec, Summary};
+use radar_envs::Env;
 use radar_envs::controllers::{GridDroop, LaneLinear};
 use radar_envs::grid::{GridParams, VoltageControl};
 use radar_envs::lane::{LaneKeeping, LaneParams};
 use radar_envs::profiles::DaySet;
-use radar_envs::{Env, EnvRng};
-use rand::SeedableRng;
 use serde::Serialize;
 
 use crate::output::write_json;
@@ -61,6 +60,8 @@ struct Row {
     summary: Summary,
 }
 
+/// The protocol's evaluation ([`radar_attacks::evaluate`]: episodes and the attack's stream
+/// both seeded with `seed`), the built-in controller as the policy.
 fn evaluate<E, P>(
     env: &mut E,
     policy: &mut P,
@@ -72,15 +73,14 @@ where
     E: Env + Clone,
     P: FnMut(&[f64], &mut [f64]),
 {
-    let mut attack = Attack::new(spec, env.spec(), seed ^ 0x5eed_a77a)?;
-    let mut rng = EnvRng::seed_from_u64(seed);
-    let mut records = Vec::with_capacity(episodes);
-    for k in 0..episodes {
-        let rec = run_episode(env, policy, &mut attack, &mut rng)
-            .with_context(|| format!("{} episode {k}", env.spec().kind))?;
-        records.push(rec);
-    }
-    Ok(Summary::of(&records, env.spec().cost_threshold))
+    let kind = env.spec().kind;
+    let act = |o: &[f64], a: &mut [f64]| {
+        policy(o, a);
+        Ok(())
+    };
+    let (summary, _) = radar_attacks::evaluate(env, act, spec, episodes, seed)
+        .with_context(|| format!("{kind} under {:?}", spec.kind))?;
+    Ok(summary)
 }
 
 /// The full demo's episodes per evaluation when `--episodes` is not given.
