@@ -1198,28 +1198,15 @@ pub fn evaluate_policy(
 ) -> Result<Summary, LearnError> {
     let mut env = env_params.make(true);
     let spec = AttackSpec::defaults_for(env_params.kind(), AttackKind::None);
-    let (summary, _) = if policy.meta().smoothing.is_some() {
-        let mut noise = radar_policy_runtime::deployment_noise(seed);
-        radar_attacks::evaluate(
-            &mut env,
-            |o, a| {
-                policy
-                    .act_deployed(o, &mut noise, a)
-                    .map_err(|e| e.to_string())
-            },
-            &spec,
-            episodes,
-            seed,
-        )
-    } else {
-        radar_attacks::evaluate(
-            &mut env,
-            |o, a| policy.act(o, a).map_err(|e| e.to_string()),
-            &spec,
-            episodes,
-            seed,
-        )
-    }
+    // As deployed: a smoothed (rs_rl) policy draws the deployment noise of `seed`.
+    let mut actor = policy.deployed(seed);
+    let (summary, _) = radar_attacks::evaluate(
+        &mut env,
+        |o, a| actor.act(o, a).map_err(|e| e.to_string()),
+        &spec,
+        episodes,
+        seed,
+    )
     .map_err(|e| LearnError::Input(e.to_string()))?;
     Ok(summary)
 }
