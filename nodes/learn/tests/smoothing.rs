@@ -12,9 +12,7 @@ use radar_envs::EnvKind;
 use radar_learn::config::{Method, TrainConfig};
 use radar_learn::smoothing::certificate;
 use radar_learn::{EnvParams, Trainer};
-use radar_policy_runtime::{
-    Activation, FORMAT, FrozenPolicy, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap,
-};
+use radar_policy_runtime::{Activation, FrozenPolicy, Tensor, linear_policy};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -113,37 +111,16 @@ fn rs_rl_exports_the_smoothed_policy_and_its_radius_holds() {
 /// the step by the certified radius therefore changes the action by almost exactly τ·(u − l).
 #[test]
 fn the_bound_is_nearly_tight_on_a_step_policy() {
-    let meta = PolicyMeta {
-        format: FORMAT.to_owned(),
-        env: "lane_keeping".to_owned(),
-        method: "rs_rl".to_owned(),
-        obs_dim: 1,
-        act_dim: 1,
-        obs_norm: ObsNorm {
-            mean: vec![0.0],
-            std: vec![1.0],
-            clip: 10.0,
-        },
-        action_low: vec![-1.0],
-        action_high: vec![1.0],
-        layers: vec![LayerSpec {
-            weight: "pi.mean.weight".to_owned(),
-            bias: "pi.mean.bias".to_owned(),
-            activation: Activation::Identity,
-        }],
-        smoothing: None,
-        seed: 1,
-        steps: 0,
-        config: serde_json::json!({}),
-        commit: String::new(),
-        metrics: serde_json::json!({}),
-    };
-    let mut t = TensorMap::new();
-    t.insert(
-        "pi.mean.weight".into(),
+    let (mut meta, t) = linear_policy(
+        "lane_keeping",
+        "rs_rl",
         Tensor::new(vec![1, 1], vec![1000.0]).unwrap(),
+        vec![0.0],
+        Activation::Identity,
+        10.0,
+        (&[-1.0], &[1.0]),
     );
-    t.insert("pi.mean.bias".into(), Tensor::vector(vec![0.0]));
+    meta.seed = 1;
     let p = FrozenPolicy::from_parts(meta, &t).unwrap();
     let sigma = 0.1;
     let cert = certificate(sigma, 100, &[-1.0], &[1.0], 0.1);

@@ -283,42 +283,18 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use radar_policy_runtime::{
-        Activation, FORMAT, LayerSpec, ObsNorm, PolicyMeta, Tensor, TensorMap,
-    };
+    use radar_policy_runtime::{Activation, Tensor};
 
     fn linear() -> FrozenPolicy {
-        let meta = PolicyMeta {
-            format: FORMAT.to_owned(),
-            env: "lane_keeping".into(),
-            method: "test".into(),
-            obs_dim: 2,
-            act_dim: 1,
-            obs_norm: ObsNorm {
-                mean: vec![0.0, 0.0],
-                std: vec![1.0, 1.0],
-                clip: 10.0,
-            },
-            action_low: vec![-1.0],
-            action_high: vec![3.0],
-            layers: vec![LayerSpec {
-                weight: "w".into(),
-                bias: "b".into(),
-                activation: Activation::Identity,
-            }],
-            smoothing: None,
-            seed: 0,
-            steps: 0,
-            config: serde_json::json!({}),
-            commit: String::new(),
-            metrics: serde_json::json!({}),
-        };
-        let mut t = TensorMap::new();
-        t.insert(
-            "w".into(),
+        let (meta, t) = radar_policy_runtime::linear_policy(
+            "lane_keeping",
+            "test",
             Tensor::new(vec![1, 2], vec![1.0, 2.0]).expect("shape"),
+            vec![0.5],
+            Activation::Identity,
+            10.0,
+            (&[-1.0], &[3.0]),
         );
-        t.insert("b".into(), Tensor::vector(vec![0.5]));
         FrozenPolicy::from_parts(meta, &t).expect("valid")
     }
 
