@@ -405,7 +405,8 @@ impl Trainer {
         )
     }
 
-    fn collect(&mut self) -> Result<Rollout, LearnError> {
+    /// One rollout; `pgd_epsilon` is the bound of the per-step `pgd` attack on it (0: none).
+    fn collect(&mut self, pgd_epsilon: f64) -> Result<Rollout, LearnError> {
         let (n, od, ad) = (self.cfg.num_envs, self.spec.obs_dim, self.spec.act_dim);
         let t_len = self.cfg.rollout_len / n;
         let mut ro = Rollout::default();
@@ -420,7 +421,6 @@ impl Trainer {
         // pgd_at / radar_step: the per-step white-box attack on a snapshot of the current
         // policy (pure Rust), chosen afresh for every sample.
         // Its bound warms up over the first `adversary.warmup` of training; no attack at 0.
-        let pgd_epsilon = self.pgd_epsilon();
         let victim = if pgd_epsilon > 0.0 {
             let (meta, tensors) = self.frozen("", serde_json::Value::Null)?;
             Some(FrozenPolicy::from_parts(meta, &tensors)?)
@@ -640,7 +640,7 @@ impl Trainer {
     pub fn update(&mut self) -> Result<UpdateStats, LearnError> {
         let t0 = Instant::now();
         let pgd_epsilon = self.pgd_epsilon();
-        let ro = self.collect()?;
+        let ro = self.collect(pgd_epsilon)?;
         let rollout_seconds = t0.elapsed().as_secs_f64();
         // The adversary's N_adv phases, timed on whichever thread runs them.
         let adversary_update = |a: &mut AdversaryLearner| {
