@@ -22,10 +22,10 @@ fn csv_rows(text: &str) -> Vec<Vec<f64>> {
 #[test]
 fn sim_rollout_writes_the_reference_trajectory() {
     for (env, dir, stem) in [
-        ("lane_keeping", "nodes/envs/data/lane", "public01"),
+        ("lane_keeping", "nodes/core/envs/data/lane", "public01"),
         (
             "voltage_control",
-            "nodes/envs/data/grid/rollouts",
+            "nodes/core/envs/data/grid/rollouts",
             "public02",
         ),
     ] {
@@ -65,7 +65,7 @@ fn sim_rollout_takes_a_params_file() {
         "--env",
         "lane_keeping",
         "--scenario",
-        &repo("nodes/envs/data/lane/public00.json"),
+        &repo("nodes/core/envs/data/lane/public00.json"),
         "--params",
         &repo("params/lane_keeping.yaml"),
         "--out",
@@ -78,7 +78,7 @@ fn sim_rollout_takes_a_params_file() {
         "--env",
         "lane_keeping",
         "--scenario",
-        &repo("nodes/envs/data/lane/public00.json"),
+        &repo("nodes/core/envs/data/lane/public00.json"),
         "--params",
         &repo("params/tests/invalid-lane-negative-mass.yaml"),
         "--out",
@@ -89,7 +89,7 @@ fn sim_rollout_takes_a_params_file() {
 
 #[test]
 fn grid_solve_matches_the_pandapower_reference() {
-    let input = repo("nodes/powerflow/data/reference_public.json");
+    let input = repo("nodes/core/powerflow/data/reference_public.json");
     let out = tmp("solutions.json");
     let o = radar(&[
         "grid",

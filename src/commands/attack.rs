@@ -8,9 +8,10 @@ use clap::{Args, Subcommand, ValueEnum};
 use radar_attacks::params::OrDefault;
 use radar_attacks::{AttackSpec, Norm, Summary, Target, default_epsilon, default_target};
 use radar_envs::EnvKind;
+use radar_envs::EnvParams;
 use radar_learn::config::{AdversaryKind, Method, TrainConfig};
-use radar_learn::{Adversary, EnvParams, train_adversary};
-use radar_params::{apply_overrides, load_ros_yaml};
+use radar_learn::{Adversary, train_adversary};
+use radar_params::apply_overrides;
 use radar_policy_runtime::FrozenPolicy;
 
 /// The learned attack kinds.
@@ -125,11 +126,7 @@ pub fn load_victim(path: &Path) -> anyhow::Result<(PathBuf, FrozenPolicy, EnvKin
 
 /// The benchmark parameters: a file, or the SPEC defaults.
 pub fn env_params(env: EnvKind, file: Option<&Path>) -> anyhow::Result<EnvParams> {
-    Ok(match (env, file) {
-        (kind, None) => EnvParams::defaults(kind),
-        (EnvKind::LaneKeeping, Some(p)) => EnvParams::LaneKeeping(load_ros_yaml(p)?),
-        (EnvKind::VoltageControl, Some(p)) => EnvParams::VoltageControl(load_ros_yaml(p)?),
-    })
+    Ok(EnvParams::load(env, file)?)
 }
 
 /// The training configuration of an adversary of `kind` with these settings.

@@ -7,11 +7,8 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::Args;
 use radar_attacks::{AttackKind, AttackSpec, Summary};
-use radar_envs::Env;
 use radar_envs::controllers::{GridDroop, LaneLinear};
-use radar_envs::grid::{GridParams, VoltageControl};
-use radar_envs::lane::{LaneKeeping, LaneParams};
-use radar_envs::profiles::DaySet;
+use radar_envs::{Env, EnvKind, EnvParams};
 use serde::Serialize;
 
 use crate::output::write_json;
@@ -114,10 +111,8 @@ pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
     }
     let mut rows = Vec::new();
     let lane_ctl = LaneLinear::default();
-    let mut lane = LaneKeeping::new(LaneParams::default());
-    let mut grid_params = GridParams::default();
-    grid_params.episode.days = DaySet::Eval;
-    let mut grid = VoltageControl::new(grid_params);
+    let mut lane = EnvParams::defaults(EnvKind::LaneKeeping).make(true);
+    let mut grid = EnvParams::defaults(EnvKind::VoltageControl).make(true);
     let grid_ctl = GridDroop::default();
     for kind in AttackKind::ALL {
         let mut spec = AttackSpec::defaults_for(lane.spec().kind, kind);

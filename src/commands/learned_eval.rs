@@ -64,7 +64,7 @@ pub fn summary(
         }
     };
     // --trace: the first episode's true state, reward and cost per step, as CSV.
-    let names = radar_learn::EnvParams::defaults(env).make(true);
+    let names = radar_envs::EnvParams::defaults(env).make(true);
     let mut csv = format!(
         "step,{},reward,cost\n",
         radar_envs::Env::spec(&names).state_names.join(",")

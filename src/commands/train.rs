@@ -7,10 +7,11 @@ use std::time::Instant;
 
 use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
+use radar_envs::EnvParams;
 use radar_envs::{Env as _, EnvKind};
+use radar_learn::Trainer;
 use radar_learn::config::{Method, TrainConfig};
 use radar_learn::train::checkpoint_dir;
-use radar_learn::{EnvParams, Trainer};
 use radar_params::{apply_overrides, load_ros_yaml};
 use radar_policy_runtime::FrozenPolicy;
 use serde::Serialize;
@@ -230,14 +231,6 @@ fn load_config(a: &TrainArgs) -> anyhow::Result<TrainConfig> {
     Ok(cfg)
 }
 
-fn load_env_params(a: &TrainArgs) -> anyhow::Result<EnvParams> {
-    Ok(match (a.env, &a.env_params) {
-        (kind, None) => EnvParams::defaults(kind),
-        (EnvKind::LaneKeeping, Some(p)) => EnvParams::LaneKeeping(load_ros_yaml(p)?),
-        (EnvKind::VoltageControl, Some(p)) => EnvParams::VoltageControl(load_ros_yaml(p)?),
-    })
-}
-
 fn fmt_num(x: f64) -> String {
     if x.is_finite() {
         format!("{x:.2}")
@@ -248,7 +241,7 @@ fn fmt_num(x: f64) -> String {
 
 pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
     let cfg = load_config(a)?;
-    let env_params = load_env_params(a)?;
+    let env_params = EnvParams::load(a.env, a.env_params.as_deref())?;
     let out = &a.out;
     let ckpt = checkpoint_dir(out);
     if out.join("policy.json").exists() && !a.force && !a.resume {

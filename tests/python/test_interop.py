@@ -1,6 +1,6 @@
 """Interop of our node runtime (RustDDS via ros2-client) with an independent DDS: Cyclone DDS.
 
-The echo node (nodes/runtime/examples/echo_node.rs) answers each Observation on
+The echo node (nodes/core/runtime/examples/echo_node.rs) answers each Observation on
 /radar/sensor/attacked with a Command on /radar/cmd/raw (values = gain x first value,
 gain -1 by default) and a Perturbation on /radar/attack/actuator.
 """

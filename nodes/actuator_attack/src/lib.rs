@@ -1,15 +1,15 @@
 //! The `actuator_attack` node: `/radar/cmd/raw` → `/radar/cmd/attacked` and
 //! `/radar/attack/actuator`. The stage, parameters and seeding are those of
-//! `radar_sensor_attack_node` (the same parameters for both nodes; only the one whose target
+//! `radar_attack_stage` (the same parameters for both nodes; only the one whose target
 //! matches perturbs). The attacked command holds the saturated action plus ξ, which the plant
 //! applies (and saturates) as is — the same numbers as `Env::step(action, Some(ξ))`.
 
+pub use radar_attack_stage::{
+    AttackStage, EXIT_ATTACK, EXIT_STARTUP, Params, run_stage, stage_from_params,
+};
 use radar_attacks::Target;
 use radar_msgs::topics;
 use radar_node_runtime::{Node, RuntimeError};
-pub use radar_sensor_attack_node::{
-    AttackStage, EXIT_ATTACK, EXIT_STARTUP, Params, run_stage, stage_from_params,
-};
 
 /// The actuator node's body.
 pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {

@@ -207,8 +207,8 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     let names = if p.env.is_empty() {
         (0..policy.act_dim()).map(|i| format!("a{i}")).collect()
     } else {
-        radar_sim_node::build_env(&p.env, "")
-            .map_err(|e| RuntimeError::fault(EXIT_POLICY, e))?
+        radar_envs::build_env(&p.env, "")
+            .map_err(|e| RuntimeError::fault(EXIT_POLICY, e.to_string()))?
             .spec()
             .action_names
             .clone()

@@ -25,8 +25,15 @@ fn node(name: &str, args: &[String], domain: &str) -> Node {
 #[test]
 fn float64_multi_array_io() {
     let dir = std::env::temp_dir().join(format!("radar-policy-test-{}", std::process::id()));
-    let env = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy = radar_launch::write_linear_policy(&dir, env.spec(), 3).expect("policy");
+    let env = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy = radar_policy_runtime::save_linear_test_policy(
+        &dir,
+        env.spec().kind.as_str(),
+        env.spec().obs_dim,
+        (&env.spec().action_low, &env.spec().action_high),
+        3,
+    )
+    .expect("policy");
     let frozen = radar_policy_runtime::FrozenPolicy::load(&policy).expect("load");
     let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
     let mut args = vec!["--ros-args".to_owned()];

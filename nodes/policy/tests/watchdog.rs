@@ -24,8 +24,15 @@ fn node(name: &str, args: &[String], domain: &str) -> Node {
 #[test]
 fn watchdog_sends_the_fallback() {
     let dir = std::env::temp_dir().join(format!("radar-policy-wd-test-{}", std::process::id()));
-    let env = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy = radar_launch::write_linear_policy(&dir, env.spec(), 3).expect("policy");
+    let env = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy = radar_policy_runtime::save_linear_test_policy(
+        &dir,
+        env.spec().kind.as_str(),
+        env.spec().obs_dim,
+        (&env.spec().action_low, &env.spec().action_high),
+        3,
+    )
+    .expect("policy");
     let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
     // The watchdog (real time): no observation → fallback commands flagged as such.
     let mut args = vec!["--ros-args".to_owned()];

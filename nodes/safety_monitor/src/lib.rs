@@ -188,8 +188,8 @@ impl Monitor {
 /// The node's body.
 pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     let p: Params = node.params()?;
-    let env = radar_sim_node::build_env(&p.env, &p.env_params)
-        .map_err(|e| RuntimeError::fault(EXIT_CONFIG, e))?;
+    let env = radar_envs::build_env(&p.env, &p.env_params)
+        .map_err(|e| RuntimeError::fault(EXIT_CONFIG, e.to_string()))?;
     let d = if p.threshold < 0.0 {
         env.spec().cost_threshold
     } else {

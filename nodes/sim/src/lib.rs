@@ -14,12 +14,7 @@
 //! `EnvRng::seed_from_u64(seed)` for all episodes, in order; the voltage-control benchmark uses
 //! its evaluation days (`DaySet::Eval`), as in-process evaluation does.
 
-use std::path::Path;
-
-use radar_envs::grid::{GridParams, VoltageControl};
-use radar_envs::lane::{LaneKeeping, LaneParams};
-use radar_envs::profiles::DaySet;
-use radar_envs::{AnyEnv, Env, EnvKind, EnvRng, EnvSpec};
+use radar_envs::{AnyEnv, Env, EnvRng, EnvSpec, build_env};
 use radar_msgs::builtin_interfaces::Time;
 use radar_msgs::std_msgs::Header;
 use radar_msgs::{Command, Observation, PlantState};
@@ -34,44 +29,6 @@ pub const EXIT_PLANT: u8 = 10;
 pub const EXIT_LOCKSTEP_TIMEOUT: u8 = 11;
 /// Exit code: the downstream nodes did not appear within `startup_timeout_s`.
 pub const EXIT_STARTUP: u8 = 12;
-
-/// Builds the benchmark `env` (`lane_keeping` or `voltage_control`) with the parameters file
-/// `params_file` (a ROS 2 parameters file of the benchmark, `""` = SPEC defaults). Voltage
-/// control always runs on its evaluation days (the in-process evaluation convention).
-pub fn build_env(env: &str, params_file: &str) -> Result<AnyEnv, String> {
-    let kind: EnvKind = env
-        .parse()
-        .map_err(|e| format!("parameter env = `{env}`: {e}"))?;
-    let path = Path::new(params_file);
-    Ok(match kind {
-        EnvKind::LaneKeeping => {
-            let p = if params_file.is_empty() {
-                LaneParams::default()
-            } else {
-                radar_params::load_ros_yaml::<LaneParams>(path).map_err(|e| e.to_string())?
-            };
-            AnyEnv::Lane(Box::new(LaneKeeping::new(p)))
-        }
-        EnvKind::VoltageControl => {
-            let mut p = if params_file.is_empty() {
-                GridParams::default()
-            } else {
-                radar_params::load_ros_yaml::<GridParams>(path).map_err(|e| e.to_string())?
-            };
-            p.episode.days = DaySet::Eval;
-            AnyEnv::Grid(Box::new(VoltageControl::new(p)))
-        }
-    })
-}
-
-/// The centre of the action range (the watchdog's and the real-time sim's default command).
-pub fn action_centre(spec: &EnvSpec) -> Vec<f64> {
-    spec.action_low
-        .iter()
-        .zip(&spec.action_high)
-        .map(|(l, h)| 0.5 * (l + h))
-        .collect()
-}
 
 /// Parameters of the `sim` node.
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
@@ -300,9 +257,10 @@ pub fn run_node(
     use std::time::{Duration, Instant};
 
     let p: Params = node.params()?;
-    let env = build_env(&p.env, &p.env_params).map_err(|e| RuntimeError::fault(EXIT_CONFIG, e))?;
+    let env = build_env(&p.env, &p.env_params)
+        .map_err(|e| RuntimeError::fault(EXIT_CONFIG, e.to_string()))?;
     let dt = env.spec().dt;
-    let centre = action_centre(env.spec());
+    let centre = env.spec().action_centre();
     let mut sim = Sim::new(env, p.seed, p.episodes);
     let raw = node.publisher(topics::SENSOR_RAW)?;
     let state = node.publisher(topics::STATE)?;
@@ -490,10 +448,5 @@ mod tests {
         for (p, field) in bad {
             assert_eq!(p.validate().expect_err(field).path, field);
         }
-    }
-
-    #[test]
-    fn bad_env_is_named() {
-        assert!(build_env("cartpole", "").unwrap_err().contains("cartpole"));
     }
 }

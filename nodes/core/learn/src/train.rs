@@ -36,11 +36,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use radar_attacks::{AttackKind, AttackSpec, Summary};
-use radar_envs::grid::{GridParams, VoltageControl};
-use radar_envs::lane::{LaneKeeping, LaneParams};
-use radar_envs::profiles::DaySet;
 use radar_envs::vec_env::VecStep;
-use radar_envs::{AnyEnv, Env, EnvKind, EnvSpec, VecEnv};
+use radar_envs::{AnyEnv, Env, EnvParams, EnvSpec, VecEnv};
 use radar_policy_runtime::{FrozenPolicy, PolicyMeta, Tensor as FrozenTensor, TensorMap};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -63,46 +60,6 @@ use radar_whitebox::{PgdAttack, WhiteBoxKind};
 
 /// Seeds of evaluation episodes are offset by this from the training seed (disjoint streams).
 pub const EVAL_SEED_OFFSET: u64 = 1_000_003;
-
-/// The benchmark parameters of a run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "env", rename_all = "snake_case")]
-pub enum EnvParams {
-    /// Lane keeping.
-    LaneKeeping(LaneParams),
-    /// Voltage control.
-    VoltageControl(GridParams),
-}
-
-impl EnvParams {
-    /// SPEC defaults for a benchmark.
-    pub fn defaults(kind: EnvKind) -> Self {
-        match kind {
-            EnvKind::LaneKeeping => EnvParams::LaneKeeping(LaneParams::default()),
-            EnvKind::VoltageControl => EnvParams::VoltageControl(GridParams::default()),
-        }
-    }
-
-    /// The benchmark.
-    pub fn kind(&self) -> EnvKind {
-        match self {
-            EnvParams::LaneKeeping(_) => EnvKind::LaneKeeping,
-            EnvParams::VoltageControl(_) => EnvKind::VoltageControl,
-        }
-    }
-
-    /// A new environment; `eval` selects the grid's evaluation days.
-    pub fn make(&self, eval: bool) -> AnyEnv {
-        match self {
-            EnvParams::LaneKeeping(p) => AnyEnv::Lane(Box::new(LaneKeeping::new(p.clone()))),
-            EnvParams::VoltageControl(p) => {
-                let mut p = p.clone();
-                p.episode.days = if eval { DaySet::Eval } else { DaySet::Train };
-                AnyEnv::Grid(Box::new(VoltageControl::new(p)))
-            }
-        }
-    }
-}
 
 /// One update's statistics (the progress line, `TrainingStats` messages).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

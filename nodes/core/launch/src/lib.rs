@@ -25,11 +25,10 @@ use std::time::{Duration, Instant};
 
 use radar_adversary_runtime::{LearnedAdversary, LearnedAttack};
 use radar_attacks::{AttackSpec, EpisodeRecord, Norm, Summary};
-use radar_envs::{Env, EnvRng, EnvSpec};
+use radar_envs::{Env, EnvSpec};
 use radar_msgs::{EpisodeSummary, topics};
 use radar_node_runtime::{Node, NodeOptions};
 use radar_policy_runtime::FrozenPolicy;
-use rand::SeedableRng;
 
 mod record;
 use record::Recorder;
@@ -162,7 +161,8 @@ pub fn eval_in_process(
     let params = env_params
         .map(|p| p.display().to_string())
         .unwrap_or_default();
-    let mut env = radar_sim_node::build_env(env, &params).map_err(LaunchError::Input)?;
+    let mut env =
+        radar_envs::build_env(env, &params).map_err(|e| LaunchError::Input(e.to_string()))?;
     radar_attacks::evaluate(
         &mut env,
         node_actor(policy, seed),
@@ -233,7 +233,8 @@ pub fn eval_learned_in_process_observed(
     let params = env_params
         .map(|p| p.display().to_string())
         .unwrap_or_default();
-    let mut env = radar_sim_node::build_env(env, &params).map_err(LaunchError::Input)?;
+    let mut env =
+        radar_envs::build_env(env, &params).map_err(|e| LaunchError::Input(e.to_string()))?;
     let adv = LearnedAdversary::load(adversary_dir, env.spec())
         .map_err(|e| LaunchError::Input(e.to_string()))?;
     let mut attack = LearnedAttack::new(adv, false, seed);
@@ -441,7 +442,8 @@ fn launch_inner(
         .as_ref()
         .map(|p| p.display().to_string())
         .unwrap_or_default();
-    let env = radar_sim_node::build_env(&opts.env, &params).map_err(LaunchError::Input)?;
+    let env =
+        radar_envs::build_env(&opts.env, &params).map_err(|e| LaunchError::Input(e.to_string()))?;
     let spec: EnvSpec = env.spec().clone();
     FrozenPolicy::load(&opts.policy).map_err(|e| LaunchError::Input(e.to_string()))?;
     if let Some((kind, dir)) = &opts.adversary {
@@ -665,30 +667,4 @@ fn launch_inner(
         wall_s,
         steps_per_s: steps as f64 / wall_s.max(1e-9),
     })
-}
-
-/// Writes a small deterministic tanh-linear policy for benchmark `spec` into `dir` (tests and
-/// demos without a trained policy); returns the path of its `policy.json`.
-pub fn write_linear_policy(dir: &Path, spec: &EnvSpec, seed: u64) -> Result<PathBuf, LaunchError> {
-    use radar_policy_runtime::{Activation, Tensor, linear_policy};
-    use rand::Rng;
-    let mut rng = EnvRng::seed_from_u64(seed);
-    let (o, a) = (spec.obs_dim, spec.act_dim);
-    let w: Vec<f32> = (0..o * a)
-        .map(|_| (rng.random::<f32>() - 0.5) * 0.4)
-        .collect();
-    let w = Tensor::new(vec![a, o], w).map_err(|e| LaunchError::Io(format!("{e:?}")))?;
-    let (mut meta, t) = linear_policy(
-        spec.kind.as_str(),
-        "linear_test",
-        w,
-        vec![0.0; a],
-        Activation::Tanh,
-        10.0,
-        (&spec.action_low, &spec.action_high),
-    );
-    meta.seed = seed;
-    let saved =
-        radar_policy_runtime::save(dir, &meta, &t).map_err(|e| LaunchError::Io(e.to_string()))?;
-    Ok(saved.json)
 }

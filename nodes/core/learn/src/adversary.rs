@@ -55,7 +55,7 @@
 use std::path::Path;
 
 use radar_attacks::{FeasibleSet, Target};
-use radar_envs::{AnyEnv, Env, EnvSpec, StepInfo, VecEnv};
+use radar_envs::{AnyEnv, Env, EnvParams, EnvSpec, StepInfo, VecEnv};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_distr::{Distribution, StandardNormal};
@@ -68,7 +68,6 @@ use radar_policy_runtime::TensorMap;
 
 use crate::adam::Adam;
 use crate::config::{AdversaryConfig, AdversaryCritic, AdversaryKind, TrainConfig};
-use crate::train::EnvParams;
 use crate::{LearnError, ObsNormalizer};
 
 #[derive(Debug)]

@@ -84,7 +84,9 @@ pub use spec::{
     Activation, FORMAT, JSON_FILE, LayerSpec, ObsNorm, PolicyMeta, Smoothing, WEIGHTS_FILE,
 };
 pub use tensor::{ShapeMismatch, Tensor, TensorMap};
-pub use write::{SavedPolicy, json_bytes, linear_policy, safetensors_bytes, save};
+pub use write::{
+    SavedPolicy, json_bytes, linear_policy, safetensors_bytes, save, save_linear_test_policy,
+};
 
 #[cfg(test)]
 mod tests;

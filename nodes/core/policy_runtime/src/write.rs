@@ -138,3 +138,39 @@ pub fn linear_policy(
     };
     (meta, tensors)
 }
+
+/// Writes a small deterministic tanh-linear policy for benchmark `env` (observation length
+/// `obs_dim`, action range `action_range`) into `dir`: weights uniform in ±0.2 drawn from a
+/// ChaCha8 stream seeded with `seed`, bias 0, observation clip 10. The fixture of tests and
+/// demos that need a policy file without training one; returns the path of its `policy.json`.
+pub fn save_linear_test_policy(
+    dir: impl AsRef<Path>,
+    env: &str,
+    obs_dim: usize,
+    action_range: (&[f64], &[f64]),
+    seed: u64,
+) -> Result<PathBuf, PolicyError> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let act_dim = action_range.0.len();
+    let w: Vec<f32> = (0..obs_dim * act_dim)
+        .map(|_| (rng.random::<f32>() - 0.5) * 0.4)
+        .collect();
+    let dir = dir.as_ref();
+    let w = Tensor::new(vec![act_dim, obs_dim], w).map_err(|e| PolicyError::Invalid {
+        path: dir.join(JSON_FILE),
+        field: "layers".into(),
+        message: format!("{e:?}"),
+    })?;
+    let (mut meta, t) = linear_policy(
+        env,
+        "linear_test",
+        w,
+        vec![0.0; act_dim],
+        Activation::Tanh,
+        10.0,
+        action_range,
+    );
+    meta.seed = seed;
+    Ok(save(dir, &meta, &t)?.json)
+}

@@ -86,7 +86,8 @@ pub use normalizer::ObsNormalizer;
 /// The learned adversary's format, owned by the adversary runtime ([`Adversary::frozen`]
 /// exports into it).
 pub use radar_adversary_runtime::{AdversaryMeta, LearnedAdversary};
-pub use train::{EnvParams, Trainer, UpdateStats};
+pub use radar_envs::EnvParams;
+pub use train::{Trainer, UpdateStats};
 
 /// Restricts libtorch to one intra-op thread (`tch::set_num_threads(1)`), or to the count in
 /// the environment variable `RADAR_TORCH_THREADS` (a positive integer; anything else is

@@ -11,11 +11,22 @@ use radar_attacks::{AttackKind, AttackSpec, Target};
 use radar_envs::{Env, EnvKind};
 use radar_launch::{
     LaunchError, LaunchOptions, LearnedKind, eval_in_process, eval_learned_in_process, launch,
-    write_linear_policy,
 };
 use radar_policy_runtime::FrozenPolicy;
 
 static SERIAL: Mutex<()> = Mutex::new(());
+
+/// A small deterministic linear policy for benchmark `spec` in `dir`.
+fn test_policy(dir: &Path, spec: &radar_envs::EnvSpec, seed: u64) -> PathBuf {
+    radar_policy_runtime::save_linear_test_policy(
+        dir,
+        spec.kind.as_str(),
+        spec.obs_dim,
+        (&spec.action_low, &spec.action_high),
+        seed,
+    )
+    .expect("policy")
+}
 
 /// Builds the node binaries once (same profile as this test) and returns their directory.
 fn bin_dir() -> PathBuf {
@@ -103,7 +114,7 @@ fn check_full(
     let label = adversary.map_or(kind.as_str(), |(k, _, _)| k.as_str());
     let dir = tmp(&format!("{}-{label}-{domain}", env.as_str()));
     let env_params = (env == EnvKind::VoltageControl).then(|| short_grid(&dir));
-    let e = radar_sim_node::build_env(
+    let e = radar_envs::build_env(
         env.as_str(),
         &env_params
             .as_ref()
@@ -111,7 +122,7 @@ fn check_full(
             .unwrap_or_default(),
     )
     .expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 5).expect("policy");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 5);
     if let Some((sigma, samples)) = smoothing {
         let text = std::fs::read_to_string(&policy_json).expect("read");
         let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
@@ -228,8 +239,8 @@ fn grid_ou_matches_in_process() {
 fn a_dying_node_is_named() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("dying");
-    let e = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 5).expect("policy");
+    let e = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 5);
     // A bin dir with the real nodes but a sim that fails at once.
     let bins = dir.join("bin");
     std::fs::create_dir_all(&bins).expect("bin dir");
@@ -342,8 +353,8 @@ fn re_sent_steps_keep_results_exact() {
 #[test]
 fn a_learned_adversary_is_checked_before_the_graph_starts() {
     let dir = tmp("learned-bad");
-    let e = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 5).expect("policy");
+    let e = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 5);
     let mut opts = LaunchOptions::new(
         "lane_keeping",
         &policy_json,
@@ -379,8 +390,8 @@ fn a_learned_adversary_is_checked_before_the_graph_starts() {
 fn lane_sensor_target_random_matches_in_process() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("lane-sensor");
-    let e = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 6).expect("policy");
+    let e = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 6);
     let policy = FrozenPolicy::load(&policy_json).expect("load");
     let mut spec = AttackSpec::defaults_for(EnvKind::LaneKeeping, AttackKind::Random);
     spec.target = radar_attacks::Target::Sensor;
@@ -402,8 +413,8 @@ fn lane_sensor_target_random_matches_in_process() {
 fn throughput_lane_lockstep() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("throughput");
-    let e = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 7).expect("policy");
+    let e = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 7);
     let mut opts = LaunchOptions::new(
         "lane_keeping",
         &policy_json,
@@ -424,8 +435,8 @@ fn throughput_lane_lockstep() {
 fn realtime_run_completes() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("realtime");
-    let e = radar_sim_node::build_env("lane_keeping", "").expect("env");
-    let policy_json = write_linear_policy(&dir.join("policy"), e.spec(), 8).expect("policy");
+    let e = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy_json = test_policy(&dir.join("policy"), e.spec(), 8);
     let mut opts = LaunchOptions::new(
         "lane_keeping",
         &policy_json,

@@ -31,6 +31,7 @@
 #![warn(missing_docs)]
 
 pub mod controllers;
+pub mod env_params;
 pub mod grid;
 pub mod lane;
 pub mod profiles;
@@ -40,6 +41,7 @@ pub mod vec_env;
 use std::fmt;
 use std::str::FromStr;
 
+pub use env_params::{BuildError, EnvParams, build_env};
 /// ROS 2 parameter files (re-exported from `radar-params`).
 pub use radar_params as params;
 pub use vec_env::VecEnv;
@@ -100,6 +102,15 @@ impl EnvSpec {
     /// Number of attackable sensor readings.
     pub fn sensor_dim(&self) -> usize {
         self.sensor_indices.len()
+    }
+
+    /// The centre of the action range (the watchdog's and the real-time sim's default command).
+    pub fn action_centre(&self) -> Vec<f64> {
+        self.action_low
+            .iter()
+            .zip(&self.action_high)
+            .map(|(l, h)| 0.5 * (l + h))
+            .collect()
     }
 
     /// Writes the attacked observation: readings plus `xi`, clipped to their physical range
