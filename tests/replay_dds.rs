@@ -18,6 +18,7 @@ use std::time::Duration;
 use common::*;
 
 use radar_bags::BagReader;
+use radar_msgs::RosMessage as _;
 use radar_msgs::rosgraph_msgs::Clock;
 
 /// Each test has its own domain: the tests of this file run in parallel.
@@ -430,4 +431,72 @@ fn replay_loops_until_interrupted() {
         clocks.last().unwrap() - clocks.first().unwrap() > duration,
         "the clock went on past one pass: {clocks:?}"
     );
+}
+
+/// `radar record` writes each step of a per-step topic once: a lockstep sim re-sends a late
+/// step and the stages answer it again, and the re-sends are not new data.
+#[test]
+fn record_writes_a_re_sent_step_once() {
+    use radar_msgs::{PlantState, topics};
+    const DEDUP_DOMAIN: &str = "87";
+    let bag = fresh("record-dedup");
+    let mut child = on_domain(
+        DEDUP_DOMAIN,
+        &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
+    )
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    let mut node = radar_node_runtime::NodeOptions::new("dedup_test_sim")
+        .args(["test"])
+        .env([
+            ("ROS_DOMAIN_ID", DEDUP_DOMAIN),
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+        ])
+        .handle_signals(false)
+        .build()
+        .unwrap();
+    let publisher = node.publisher(topics::STATE).unwrap();
+    let started = std::time::Instant::now();
+    while publisher.subscription_count() == 0 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "radar record never matched"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for (episode, step) in [
+        (0, 0),
+        (0, 0),
+        (0, 1),
+        (0, 1),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 0),
+    ] {
+        let state = PlantState {
+            episode,
+            step,
+            ..PlantState::default()
+        };
+        publisher.publish(&state).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    assert!(child.wait().unwrap().success());
+    let steps: Vec<(u32, u32)> = BagReader::open(&bag)
+        .unwrap()
+        .messages()
+        .map(|m| {
+            let s = PlantState::from_cdr(&m.unwrap().data).unwrap();
+            (s.episode, s.step)
+        })
+        .collect();
+    assert_eq!(steps, [(0, 0), (0, 1), (0, 2), (1, 0)]);
 }

@@ -107,3 +107,25 @@ fn topic_echo_of_an_unknown_topic_needs_a_type() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("give its type with --type"));
 }
+
+#[test]
+fn topic_echo_of_a_type_outside_the_registry_is_an_error_naming_it() {
+    let out = Command::new(env!("CARGO_BIN_EXE_radar"))
+        .args([
+            "topic",
+            "echo",
+            "/elsewhere/x",
+            "--type",
+            "geometry_msgs/msg/Twist",
+        ])
+        .envs(dds_env())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot decode type `geometry_msgs/msg/Twist`")
+            && err.contains("std_msgs/msg/Float64MultiArray"),
+        "{err}"
+    );
+}

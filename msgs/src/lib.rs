@@ -57,4 +57,4 @@ pub use message::{ConstantDesc, FieldDesc, RosMessage, RosType};
 pub use msg::{
     Command, EpisodeSummary, Observation, Perturbation, PlantState, SafetyStatus, TrainingStats,
 };
-pub use registry::{TypeInfo, decode_to_json, json_to_cdr, type_info};
+pub use registry::{TypeInfo, TypeVisitor, decode_to_json, json_to_cdr, type_info, visit};

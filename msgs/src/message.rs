@@ -107,6 +107,11 @@ pub trait RosMessage:
     fn from_cdr(data: &[u8]) -> Result<Self, MsgError> {
         crate::cdr::from_cdr(data)
     }
+
+    /// `(episode, step)` of a per-step graph message (observation, command, perturbation,
+    /// state, safety status); `None` for every other type. A recorder writes each step once
+    /// by it (a lockstep sim re-sends a late step, and the stages answer it again).
+    fn episode_step(&self) -> Option<(u32, u32)>;
 }
 
 /// Declares a message struct and implements [`RosType`], the CDR traits, [`RosMessage`]
@@ -115,7 +120,7 @@ pub trait RosMessage:
 macro_rules! ros_message {
     (
         $(#[$meta:meta])*
-        pub struct $name:ident in $pkg:literal, definition $def:expr;
+        pub struct $name:ident in $pkg:literal, definition $def:expr $(, $per_step:ident)?;
         {
             $( $(#[$fmeta:meta])* pub $field:ident : $fty:ty ),* $(,)?
         }
@@ -171,6 +176,15 @@ macro_rules! ros_message {
                         ros_type: <$fty as $crate::message::RosType>::ros_type(),
                     },
                 )*]
+            }
+
+            #[allow(unreachable_code)]
+            fn episode_step(&self) -> Option<(u32, u32)> {
+                $(
+                    let _: &str = stringify!($per_step);
+                    return Some((self.episode, self.step));
+                )?
+                None
             }
 
             fn constants() -> Vec<$crate::message::ConstantDesc> {

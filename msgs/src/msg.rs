@@ -9,7 +9,7 @@ ros_message! {
     /// `radar_msgs/msg/Observation`: one observation of the plant, as a policy sees it
     /// (`/radar/sensor/raw`, `/radar/sensor/attacked`).
     pub struct Observation in "radar_msgs",
-        definition include_str!("../radar_msgs/msg/Observation.msg");
+        definition include_str!("../radar_msgs/msg/Observation.msg"), per_step;
     {
         /// `stamp`: simulation time of the step.
         pub header: Header,
@@ -31,7 +31,7 @@ ros_message! {
 ros_message! {
     /// `radar_msgs/msg/Command`: one control command (`/radar/cmd/raw`, `/radar/cmd/attacked`).
     pub struct Command in "radar_msgs",
-        definition include_str!("../radar_msgs/msg/Command.msg");
+        definition include_str!("../radar_msgs/msg/Command.msg"), per_step;
     {
         /// `stamp`: simulation time of the observation answered.
         pub header: Header,
@@ -54,7 +54,7 @@ ros_message! {
     /// `radar_msgs/msg/Perturbation`: what an attack added to one signal at one step
     /// (`/radar/attack/sensor`, `/radar/attack/actuator`).
     pub struct Perturbation in "radar_msgs",
-        definition include_str!("../radar_msgs/msg/Perturbation.msg");
+        definition include_str!("../radar_msgs/msg/Perturbation.msg"), per_step;
     {
         /// `stamp`: simulation time of the step.
         pub header: Header,
@@ -104,7 +104,7 @@ ros_message! {
 ros_message! {
     /// `radar_msgs/msg/PlantState`: the plant's true state after one step (`/radar/state`).
     pub struct PlantState in "radar_msgs",
-        definition include_str!("../radar_msgs/msg/PlantState.msg");
+        definition include_str!("../radar_msgs/msg/PlantState.msg"), per_step;
     {
         /// `stamp`: simulation time after the step.
         pub header: Header,
@@ -132,7 +132,7 @@ ros_message! {
 ros_message! {
     /// `radar_msgs/msg/SafetyStatus`: the safety monitor's verdict (`/radar/safety/status`).
     pub struct SafetyStatus in "radar_msgs",
-        definition include_str!("../radar_msgs/msg/SafetyStatus.msg");
+        definition include_str!("../radar_msgs/msg/SafetyStatus.msg"), per_step;
     {
         /// `stamp`: simulation time of the step judged.
         pub header: Header,

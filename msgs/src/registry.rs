@@ -86,21 +86,51 @@ fn json_to_cdr_as<M: RosMessage>(value: &Value) -> Result<Vec<u8>, MsgError> {
     Ok(message.to_cdr())
 }
 
-static TYPES: &[TypeInfo] = &[
-    TypeInfo::of::<Observation>(),
-    TypeInfo::of::<Command>(),
-    TypeInfo::of::<Perturbation>(),
-    TypeInfo::of::<PlantState>(),
-    TypeInfo::of::<SafetyStatus>(),
-    TypeInfo::of::<EpisodeSummary>(),
-    TypeInfo::of::<TrainingStats>(),
-    TypeInfo::of::<Time>(),
-    TypeInfo::of::<Header>(),
-    TypeInfo::of::<Clock>(),
-    TypeInfo::of::<MultiArrayDimension>(),
-    TypeInfo::of::<MultiArrayLayout>(),
-    TypeInfo::of::<Float64MultiArray>(),
-];
+/// What to do with a message type chosen at run time by name: [`visit`] calls `visit::<M>`
+/// with the Rust type `M` of that name, so a recorder, a republisher or an echo is written
+/// once, generically, and covers every known type.
+pub trait TypeVisitor {
+    /// The result.
+    type Output;
+    /// Called with the named type.
+    fn visit<M: RosMessage + 'static>(self, info: &'static TypeInfo) -> Self::Output;
+}
+
+/// The one list of known types: the registry's table and [`visit`]'s dispatch.
+macro_rules! known_types {
+    ($($t:ty),* $(,)?) => {
+        static TYPES: &[TypeInfo] = &[$(TypeInfo::of::<$t>()),*];
+
+        /// Calls `visitor` with the type named `type_name` (any form [`type_info`] accepts);
+        /// an unknown type is [`MsgError::UnknownType`].
+        pub fn visit<V: TypeVisitor>(type_name: &str, visitor: V) -> Result<V::Output, MsgError> {
+            let info = type_info(type_name)
+                .ok_or_else(|| MsgError::UnknownType(type_name.to_owned()))?;
+            $(
+                if info.type_name == <$t as RosMessage>::TYPE_NAME {
+                    return Ok(visitor.visit::<$t>(info));
+                }
+            )*
+            Err(MsgError::UnknownType(type_name.to_owned()))
+        }
+    };
+}
+
+known_types!(
+    Observation,
+    Command,
+    Perturbation,
+    PlantState,
+    SafetyStatus,
+    EpisodeSummary,
+    TrainingStats,
+    Time,
+    Header,
+    Clock,
+    MultiArrayDimension,
+    MultiArrayLayout,
+    Float64MultiArray,
+);
 
 /// Every known type: the `radar_msgs` ones first, then the standard ones they use.
 pub fn types() -> &'static [TypeInfo] {
@@ -133,4 +163,65 @@ pub fn json_to_cdr(type_name: &str, value: &Value) -> Result<Vec<u8>, MsgError> 
     type_info(type_name)
         .ok_or_else(|| MsgError::UnknownType(type_name.to_owned()))?
         .json_to_cdr(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Round-trips a default message of the visited type and reports its name and step.
+    struct RoundTrip;
+    impl TypeVisitor for RoundTrip {
+        type Output = (&'static str, Option<(u32, u32)>);
+        fn visit<M: RosMessage + 'static>(self, info: &'static TypeInfo) -> Self::Output {
+            let m = M::default();
+            assert_eq!(
+                M::from_cdr(&m.to_cdr()).expect("round trip").to_cdr(),
+                m.to_cdr()
+            );
+            assert_eq!(info.type_name, M::TYPE_NAME);
+            (M::TYPE_NAME, m.episode_step())
+        }
+    }
+
+    #[test]
+    fn visit_reaches_every_known_type_by_any_of_its_names() {
+        for info in types() {
+            for name in [
+                info.type_name.to_string(),
+                info.short_name(),
+                info.dds_type_name.into(),
+            ] {
+                let (visited, _) = visit(&name, RoundTrip).expect("known");
+                assert_eq!(visited, info.type_name, "{name}");
+            }
+        }
+        let e = visit("geometry_msgs/msg/Twist", RoundTrip).unwrap_err();
+        assert!(matches!(e, MsgError::UnknownType(ref t) if t == "geometry_msgs/msg/Twist"));
+    }
+
+    #[test]
+    fn exactly_the_per_step_graph_messages_have_an_episode_step() {
+        let stepped: Vec<&str> = types()
+            .iter()
+            .filter(|i| visit(i.type_name, RoundTrip).expect("known").1.is_some())
+            .map(|i| i.type_name)
+            .collect();
+        assert_eq!(
+            stepped,
+            [
+                Observation::TYPE_NAME,
+                Command::TYPE_NAME,
+                Perturbation::TYPE_NAME,
+                PlantState::TYPE_NAME,
+                SafetyStatus::TYPE_NAME
+            ]
+        );
+        let o = Observation {
+            episode: 3,
+            step: 7,
+            ..Observation::default()
+        };
+        assert_eq!(o.episode_step(), Some((3, 7)));
+    }
 }

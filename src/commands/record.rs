@@ -2,18 +2,14 @@
 //! live graph into a bag, like `ros2 bag record`, until Ctrl-C / SIGTERM or the duration.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
 use clap::Args;
-use radar_bags::{BagWriter, TopicSpec, WriterOptions};
-use radar_msgs::rosgraph_msgs::Clock;
-use radar_msgs::topics::{self, History, Qos, TopicInfo};
-use radar_msgs::{
-    Command, EpisodeSummary, Observation, Perturbation, PlantState, RosMessage, SafetyStatus,
-    TrainingStats,
-};
-use radar_node_runtime::{Node, NodeOptions, Subscription, WaitOutcome};
+use radar_bags::WriterOptions;
+use radar_launch::LiveRecorder;
+use radar_msgs::topics::{self, TopicInfo};
+use radar_node_runtime::{NodeOptions, WaitOutcome};
 
 #[derive(Debug, Args)]
 pub struct RecordArgs {
@@ -28,76 +24,6 @@ pub struct RecordArgs {
     /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
-}
-
-/// History depth of the recorder's readers (it drains between waits).
-const READER_DEPTH: u32 = 4096;
-
-trait Tap {
-    fn drain(&self, bag: &mut BagWriter) -> anyhow::Result<u64>;
-}
-
-struct Typed<M> {
-    name: &'static str,
-    sub: Subscription<M>,
-}
-
-fn now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
-
-impl<M: RosMessage + 'static> Tap for Typed<M> {
-    fn drain(&self, bag: &mut BagWriter) -> anyhow::Result<u64> {
-        let mut n = 0;
-        while let Some(r) = self.sub.take_received() {
-            let log = r
-                .received_timestamp_ns
-                .filter(|&t| t > 0)
-                .map_or_else(now_ns, |t| t as u64);
-            let publish = r
-                .source_timestamp_ns
-                .filter(|&t| t > 0)
-                .map_or(log, |t| t as u64);
-            bag.write(self.name, &r.message, log, publish)
-                .with_context(|| format!("recording {}", self.name))?;
-            n += 1;
-        }
-        Ok(n)
-    }
-}
-
-fn typed<M: RosMessage + 'static>(
-    node: &mut Node,
-    info: &'static TopicInfo,
-) -> anyhow::Result<Box<dyn Tap>> {
-    let qos = Qos {
-        history: History::KeepLast(READER_DEPTH),
-        ..info.qos
-    };
-    let sub = node
-        .subscription_on::<M>(info.name, qos)
-        .with_context(|| format!("subscribing to {}", info.name))?;
-    Ok(Box::new(Typed {
-        name: info.name,
-        sub,
-    }))
-}
-
-fn tap(node: &mut Node, info: &'static TopicInfo) -> anyhow::Result<Box<dyn Tap>> {
-    match info.type_name {
-        t if t == Observation::TYPE_NAME => typed::<Observation>(node, info),
-        t if t == Command::TYPE_NAME => typed::<Command>(node, info),
-        t if t == Perturbation::TYPE_NAME => typed::<Perturbation>(node, info),
-        t if t == PlantState::TYPE_NAME => typed::<PlantState>(node, info),
-        t if t == SafetyStatus::TYPE_NAME => typed::<SafetyStatus>(node, info),
-        t if t == EpisodeSummary::TYPE_NAME => typed::<EpisodeSummary>(node, info),
-        t if t == TrainingStats::TYPE_NAME => typed::<TrainingStats>(node, info),
-        t if t == Clock::TYPE_NAME => typed::<Clock>(node, info),
-        t => bail!("internal: no recorder for type {t} of {}", info.name),
-    }
 }
 
 pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
@@ -128,17 +54,14 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
         .handle_signals(true)
         .build()
         .context("starting the DDS participant")?;
-    let mut bag = BagWriter::create(&a.output, WriterOptions::default())
-        .with_context(|| format!("creating the bag {}", a.output.display()))?;
-    let mut taps = Vec::with_capacity(infos.len());
+    let mut rec =
+        LiveRecorder::create(&a.output, WriterOptions::default()).context("creating the bag")?;
     for info in &infos {
-        bag.add_topic(TopicSpec::from_info(info).with_qos(&[info.qos]))
-            .with_context(|| format!("adding {} to the bag", info.name))?;
-        taps.push(tap(&mut node, info)?);
+        rec.record(&mut node, info)?;
     }
     eprintln!(
         "recording {} topic(s) into {} (domain {}); Ctrl-C to stop",
-        taps.len(),
+        infos.len(),
         a.output.display(),
         node.domain_id()
     );
@@ -158,17 +81,15 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
                 true
             }
         };
-        for t in &taps {
-            if let Err(e) = t.drain(&mut bag) {
-                result = Err(e);
-            }
+        if let Err(e) = rec.drain() {
+            result = Err(e.into());
         }
         if shutdown || result.is_err() || until.is_some_and(|u| Instant::now() >= u) {
             break;
         }
     }
-    let count = bag.message_count();
-    bag.finish()
+    let count = rec
+        .finish()
         .with_context(|| format!("finishing the bag {}", a.output.display()))?;
     result?;
     eprintln!("recorded {count} message(s) into {}", a.output.display());

@@ -18,12 +18,8 @@ use radar_bags::BagReader;
 use radar_bags::metadata::parse_offered_qos_profiles;
 use radar_msgs::builtin_interfaces::Time;
 use radar_msgs::rosgraph_msgs::Clock;
-use radar_msgs::std_msgs::{Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout};
 use radar_msgs::topics::{self, Durability, History, Qos};
-use radar_msgs::{
-    Command, EpisodeSummary, Observation, Perturbation, PlantState, RosMessage, SafetyStatus,
-    TrainingStats,
-};
+use radar_msgs::{Command, MsgError, Observation, RosMessage, TypeInfo, TypeVisitor};
 use radar_node_runtime::{CDR_LE_HEADER, Node, NodeOptions, Publisher};
 use radar_policy_runtime::FrozenPolicy;
 use serde::Serialize;
@@ -151,15 +147,22 @@ impl<M: RosMessage> Republisher for Publisher<M> {
     }
 }
 
-fn publisher_of<M: RosMessage + 'static>(
-    node: &mut Node,
-    topic: &str,
+/// A publisher of one topic, with the Rust type of its type name.
+struct Publish<'a> {
+    node: &'a mut Node,
+    topic: &'a str,
     qos: Qos,
-) -> anyhow::Result<Box<dyn Republisher>> {
-    let p = node
-        .publisher_on::<M>(topic, qos)
-        .with_context(|| format!("creating a publisher on {topic}"))?;
-    Ok(Box::new(p))
+}
+
+impl TypeVisitor for Publish<'_> {
+    type Output = anyhow::Result<Box<dyn Republisher>>;
+    fn visit<M: RosMessage + 'static>(self, _: &'static TypeInfo) -> Self::Output {
+        let p = self
+            .node
+            .publisher_on::<M>(self.topic, self.qos)
+            .with_context(|| format!("creating a publisher on {}", self.topic))?;
+        Ok(Box::new(p))
+    }
 }
 
 /// A publisher for `type_name` (any form radar_msgs' registry knows), or `None` for a type
@@ -170,32 +173,11 @@ fn republisher(
     type_name: &str,
     qos: Qos,
 ) -> anyhow::Result<Option<Box<dyn Republisher>>> {
-    let Some(info) = radar_msgs::type_info(type_name) else {
-        return Ok(None);
-    };
-    let p = match info.type_name {
-        t if t == Observation::TYPE_NAME => publisher_of::<Observation>(node, topic, qos)?,
-        t if t == Command::TYPE_NAME => publisher_of::<Command>(node, topic, qos)?,
-        t if t == Perturbation::TYPE_NAME => publisher_of::<Perturbation>(node, topic, qos)?,
-        t if t == PlantState::TYPE_NAME => publisher_of::<PlantState>(node, topic, qos)?,
-        t if t == SafetyStatus::TYPE_NAME => publisher_of::<SafetyStatus>(node, topic, qos)?,
-        t if t == EpisodeSummary::TYPE_NAME => publisher_of::<EpisodeSummary>(node, topic, qos)?,
-        t if t == TrainingStats::TYPE_NAME => publisher_of::<TrainingStats>(node, topic, qos)?,
-        t if t == Clock::TYPE_NAME => publisher_of::<Clock>(node, topic, qos)?,
-        t if t == Time::TYPE_NAME => publisher_of::<Time>(node, topic, qos)?,
-        t if t == Header::TYPE_NAME => publisher_of::<Header>(node, topic, qos)?,
-        t if t == MultiArrayDimension::TYPE_NAME => {
-            publisher_of::<MultiArrayDimension>(node, topic, qos)?
-        }
-        t if t == MultiArrayLayout::TYPE_NAME => {
-            publisher_of::<MultiArrayLayout>(node, topic, qos)?
-        }
-        t if t == Float64MultiArray::TYPE_NAME => {
-            publisher_of::<Float64MultiArray>(node, topic, qos)?
-        }
-        t => bail!("internal: the registry type {t} has no publisher in radar replay"),
-    };
-    Ok(Some(p))
+    match radar_msgs::visit(type_name, Publish { node, topic, qos }) {
+        Ok(p) => p.map(Some),
+        Err(MsgError::UnknownType(_)) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// The QoS to offer on `topic`: the first profile the bag recorded as offered; else the

@@ -10,10 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail};
 use clap::Subcommand;
 use radar_msgs::topics::{self, Qos};
-use radar_msgs::{
-    Command, EpisodeSummary, Observation, Perturbation, PlantState, RosMessage, SafetyStatus,
-    TrainingStats, rosgraph_msgs::Clock, std_msgs::Float64MultiArray,
-};
+use radar_msgs::{MsgError, RosMessage, TypeInfo, TypeVisitor};
 use radar_node_runtime::{Node, NodeOptions, WaitOutcome};
 
 #[derive(Debug, Subcommand)]
@@ -122,27 +119,59 @@ pub fn run(cmd: TopicCommand) -> anyhow::Result<()> {
                     "{topic} is not a RADAR topic (see `radar topic list`); give its type with --type"
                 ),
             };
-            match ty.as_str() {
-                "radar_msgs/msg/Observation" => echo::<Observation>(&topic, qos, limit, timeout),
-                "radar_msgs/msg/Command" => echo::<Command>(&topic, qos, limit, timeout),
-                "radar_msgs/msg/Perturbation" => echo::<Perturbation>(&topic, qos, limit, timeout),
-                "radar_msgs/msg/PlantState" => echo::<PlantState>(&topic, qos, limit, timeout),
-                "radar_msgs/msg/SafetyStatus" => echo::<SafetyStatus>(&topic, qos, limit, timeout),
-                "radar_msgs/msg/EpisodeSummary" => {
-                    echo::<EpisodeSummary>(&topic, qos, limit, timeout)
-                }
-                "radar_msgs/msg/TrainingStats" => {
-                    echo::<TrainingStats>(&topic, qos, limit, timeout)
-                }
-                "rosgraph_msgs/msg/Clock" => echo::<Clock>(&topic, qos, limit, timeout),
-                "std_msgs/msg/Float64MultiArray" => {
-                    echo::<Float64MultiArray>(&topic, qos, limit, timeout)
-                }
-                other => bail!(
-                    "cannot decode type `{other}`: radar topic echo knows the radar_msgs types, rosgraph_msgs/msg/Clock and std_msgs/msg/Float64MultiArray"
+            let echo = Echo {
+                topic: &topic,
+                qos,
+                limit,
+                timeout,
+            };
+            radar_msgs::visit(&ty, echo).map_err(|e| match e {
+                MsgError::UnknownType(t) => anyhow::anyhow!(
+                    "cannot decode type `{t}`: radar topic echo knows {}",
+                    known_types()
                 ),
-            }
+                e => e.into(),
+            })?
         }
+    }
+}
+
+/// The types `radar topic echo` decodes, for error messages.
+fn known_types() -> String {
+    let names: Vec<&str> = radar_msgs::registry::types()
+        .iter()
+        .map(|t| t.type_name)
+        .collect();
+    names.join(", ")
+}
+
+/// `radar topic echo` of one topic, with the Rust type of its type name.
+struct Echo<'a> {
+    topic: &'a str,
+    qos: Qos,
+    limit: Option<u64>,
+    timeout: f64,
+}
+
+impl TypeVisitor for Echo<'_> {
+    type Output = anyhow::Result<()>;
+    fn visit<M: RosMessage + 'static>(self, _: &'static TypeInfo) -> Self::Output {
+        echo::<M>(self.topic, self.qos, self.limit, self.timeout)
+    }
+}
+
+/// Counts the publishers of a topic through a subscription of its type.
+struct Probe<'a> {
+    node: &'a mut Node,
+    name: &'a str,
+    qos: Qos,
+}
+
+impl TypeVisitor for Probe<'_> {
+    type Output = anyhow::Result<Box<dyn Fn() -> usize>>;
+    fn visit<M: RosMessage + 'static>(self, _: &'static TypeInfo) -> Self::Output {
+        let s = self.node.subscription_on::<M>(self.name, self.qos)?;
+        Ok(Box::new(move || s.publisher_count()))
     }
 }
 
@@ -153,20 +182,5 @@ fn publisher_probe(
     type_name: &str,
     qos: Qos,
 ) -> anyhow::Result<Box<dyn Fn() -> usize>> {
-    macro_rules! probe {
-        ($t:ty) => {{
-            let s = node.subscription_on::<$t>(name, qos)?;
-            Box::new(move || s.publisher_count()) as Box<dyn Fn() -> usize>
-        }};
-    }
-    Ok(match type_name {
-        "radar_msgs/msg/Observation" => probe!(Observation),
-        "radar_msgs/msg/Command" => probe!(Command),
-        "radar_msgs/msg/Perturbation" => probe!(Perturbation),
-        "radar_msgs/msg/PlantState" => probe!(PlantState),
-        "radar_msgs/msg/SafetyStatus" => probe!(SafetyStatus),
-        "radar_msgs/msg/EpisodeSummary" => probe!(EpisodeSummary),
-        "radar_msgs/msg/TrainingStats" => probe!(TrainingStats),
-        _ => probe!(Clock),
-    })
+    radar_msgs::visit(type_name, Probe { node, name, qos })?
 }

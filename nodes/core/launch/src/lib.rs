@@ -26,14 +26,28 @@ use std::time::{Duration, Instant};
 use radar_adversary_runtime::{LearnedAdversary, LearnedAttack};
 use radar_attacks::{AttackSpec, EpisodeRecord, Norm, Summary};
 use radar_envs::{Env, EnvSpec};
+use radar_msgs::topics::TopicInfo;
 use radar_msgs::{EpisodeSummary, topics};
 use radar_node_runtime::{Node, NodeOptions};
 use radar_policy_runtime::FrozenPolicy;
 
 mod record;
-use record::Recorder;
+pub use record::LiveRecorder;
 
 pub use radar_adversary_runtime::LearnedKind;
+
+/// The topics `--record` subscribes to (every graph topic but `/radar/episode`, which the
+/// launcher reads anyway and hands to the recorder, `/clock` and `/radar/training/stats`).
+const GRAPH_RECORDED: [&TopicInfo; 8] = [
+    &topics::SENSOR_RAW.info(),
+    &topics::SENSOR_ATTACKED.info(),
+    &topics::ATTACK_SENSOR.info(),
+    &topics::CMD_RAW.info(),
+    &topics::CMD_ATTACKED.info(),
+    &topics::ATTACK_ACTUATOR.info(),
+    &topics::STATE.info(),
+    &topics::SAFETY_STATUS.info(),
+];
 
 /// The node binaries, in start order (the monitor first, the sim last).
 pub const NODES: [(&str, &str); 5] = [
@@ -415,9 +429,9 @@ fn check_alive(children: &mut [ChildNode], allow_sim_done: bool) -> Result<(), L
 /// (log time = receive time, publish time = source timestamp) to the bag, which is finished
 /// at the end, also when the run fails.
 pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
-    let mut recorder: Option<Recorder> = None;
+    let mut recorder: Option<LiveRecorder> = None;
     let result = launch_inner(opts, &mut recorder);
-    match recorder.as_mut().map(Recorder::finish) {
+    match recorder.as_mut().map(LiveRecorder::finish) {
         Some(Err(e)) if result.is_ok() => Err(e),
         Some(Err(e)) => {
             log::warn!("{e}");
@@ -429,7 +443,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
 
 fn launch_inner(
     opts: &LaunchOptions,
-    recorder: &mut Option<Recorder>,
+    recorder: &mut Option<LiveRecorder>,
 ) -> Result<LaunchReport, LaunchError> {
     opts.attack
         .validate()
@@ -488,7 +502,14 @@ fn launch_inner(
         .subscription(topics::EPISODE)
         .map_err(|e| LaunchError::Io(e.to_string()))?;
     if let Some(dir) = &opts.record {
-        *recorder = Some(Recorder::new(&mut node, dir)?);
+        let mut rec = LiveRecorder::create(dir, radar_bags::WriterOptions::default())
+            .map_err(|e| LaunchError::Io(format!("--record {e}")))?;
+        for t in GRAPH_RECORDED {
+            rec.record(&mut node, t)?;
+        }
+        // The launcher reads the summaries itself and hands them in.
+        rec.add(&topics::EPISODE.info())?;
+        *recorder = Some(rec);
     }
     let logs = std::env::temp_dir().join(format!(
         "radar-launch-{}-d{}",
@@ -592,7 +613,7 @@ fn launch_inner(
         }
         while let Some(r) = summaries.take_received() {
             if let Some(rec) = recorder.as_mut() {
-                rec.write_episode(&r)?;
+                rec.write(topics::EPISODE.name(), &r)?;
             }
             let s = r.message;
             if s.episode < opts.episodes {

@@ -1,25 +1,22 @@
-//! The launcher's recorder: one subscription per graph topic on the launcher's own node,
-//! every received message written to a [`BagWriter`] — each step once: in lockstep the sim
-//! re-sends a step whose command is late (and the nodes downstream answer it again), so a
-//! message for the same (episode, step) as the last one recorded on its topic is a re-send
-//! and is not written again.
+//! The one recorder of the live graph, behind `radar launch --record` and `radar record`: one
+//! subscription per recorded topic on the caller's node (its type chosen by name through
+//! `radar_msgs::visit`), every received message written to a [`BagWriter`] — each step once:
+//! in lockstep the sim re-sends a step whose command is late (and the stages downstream answer
+//! it again), so a per-step message for the same (episode, step) as the last one recorded on
+//! its topic is a re-send and is not written again.
 
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use radar_bags::{BagWriter, TopicSpec, WriterOptions};
-use radar_msgs::topics::{History, Qos};
-use radar_msgs::{RosMessage, topics};
-use radar_node_runtime::{Node, Subscription};
+use radar_msgs::topics::{History, Qos, TopicInfo};
+use radar_msgs::{RosMessage, TypeInfo, TypeVisitor};
+use radar_node_runtime::{Node, Received, Subscription};
 
 use crate::LaunchError;
 
-/// History depth of the recorder's readers.
+/// History depth of the recorder's readers (it drains between waits: nothing may be replaced).
 const READER_DEPTH: u32 = 4096;
-
-fn io(e: impl std::fmt::Display) -> LaunchError {
-    LaunchError::Io(e.to_string())
-}
 
 fn now_ns() -> u64 {
     SystemTime::now()
@@ -28,190 +25,188 @@ fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
-/// A per-step graph message: its (episode, step).
-trait Stepped {
-    fn episode_step(&self) -> (u32, u32);
+/// Log and publish times of a received sample: the reception time (now when the middleware
+/// did not say) and the publisher's time (the log time when it did not say).
+fn times<M>(r: &Received<M>) -> (u64, u64) {
+    let log = r
+        .received_timestamp_ns
+        .filter(|&t| t > 0)
+        .map_or_else(now_ns, |t| t as u64);
+    let publish = r
+        .source_timestamp_ns
+        .filter(|&t| t > 0)
+        .map_or(log, |t| t as u64);
+    (log, publish)
 }
 
-macro_rules! stepped {
-    ($($t:ty),*) => {$(
-        impl Stepped for $t {
-            fn episode_step(&self) -> (u32, u32) {
-                (self.episode, self.step)
-            }
-        }
-    )*};
+/// One recorded topic.
+trait Tap {
+    fn name(&self) -> &str;
+    fn matched(&self) -> bool;
+    /// Writes every message waiting; returns how many were written.
+    fn drain(&mut self, bag: &mut BagWriter) -> Result<u64, LaunchError>;
 }
 
-stepped!(
-    radar_msgs::Observation,
-    radar_msgs::Perturbation,
-    radar_msgs::Command,
-    radar_msgs::PlantState,
-    radar_msgs::SafetyStatus
-);
-
-struct Tap<M> {
-    name: &'static str,
+struct Typed<M> {
+    name: String,
     sub: Subscription<M>,
-    /// (episode, step) of the last message written.
+    /// (episode, step) of the last per-step message written.
     last: Option<(u32, u32)>,
 }
 
-impl<M: RosMessage + Stepped + 'static> Tap<M> {
-    fn new(
-        node: &mut Node,
-        topic: topics::Topic<M>,
-        bag: &mut BagWriter,
-    ) -> Result<Self, LaunchError> {
-        bag.add_topic(TopicSpec::from_topic(&topic).with_qos(&[topic.qos()]))
-            .map_err(io)?;
-        Ok(Tap {
-            name: topic.name(),
-            // A deep reader history: the drain runs between waits, nothing may be replaced.
-            sub: node
-                .subscription_on::<M>(
-                    topic.name(),
-                    Qos {
-                        history: History::KeepLast(READER_DEPTH),
-                        ..topic.qos()
-                    },
-                )
-                .map_err(io)?,
-            last: None,
-        })
-    }
-
-    fn drain(&mut self, bag: &mut BagWriter) -> Result<(), LaunchError> {
-        while let Some(r) = self.sub.take_received() {
-            let at = Some(r.message.episode_step());
-            if at == self.last {
-                continue;
-            }
-            self.last = at;
-            let log = r
-                .received_timestamp_ns
-                .filter(|&t| t > 0)
-                .map(|t| t as u64)
-                .unwrap_or_else(now_ns);
-            let publish = r
-                .source_timestamp_ns
-                .filter(|&t| t > 0)
-                .map(|t| t as u64)
-                .unwrap_or(log);
-            bag.write(self.name, &r.message, log, publish)
-                .map_err(|e| LaunchError::Io(format!("recording {}: {e}", self.name)))?;
-        }
-        Ok(())
+impl<M: RosMessage + 'static> Tap for Typed<M> {
+    fn name(&self) -> &str {
+        &self.name
     }
 
     fn matched(&self) -> bool {
         self.sub.publisher_count() > 0
     }
+
+    fn drain(&mut self, bag: &mut BagWriter) -> Result<u64, LaunchError> {
+        let mut n = 0;
+        while let Some(r) = self.sub.take_received() {
+            if let Some(at) = r.message.episode_step() {
+                if self.last == Some(at) {
+                    continue;
+                }
+                self.last = Some(at);
+            }
+            let (log, publish) = times(&r);
+            bag.write(&self.name, &r.message, log, publish)
+                .map_err(|e| LaunchError::Io(format!("recording {}: {e}", self.name)))?;
+            n += 1;
+        }
+        Ok(n)
+    }
 }
 
-/// Records every graph topic (except `/radar/episode`, whose subscription the launcher
-/// already has: it hands those summaries in through [`Recorder::write_episode`]).
-pub(crate) struct Recorder {
+/// Subscribes to one topic with the Rust type of its type name.
+struct Subscribe<'a> {
+    node: &'a mut Node,
+    name: &'a str,
+    qos: Qos,
+}
+
+impl TypeVisitor for Subscribe<'_> {
+    type Output = Result<Box<dyn Tap>, LaunchError>;
+
+    fn visit<M: RosMessage + 'static>(self, _: &'static TypeInfo) -> Self::Output {
+        let qos = Qos {
+            history: History::KeepLast(READER_DEPTH),
+            ..self.qos
+        };
+        let sub = self
+            .node
+            .subscription_on::<M>(self.name, qos)
+            .map_err(|e| LaunchError::Io(format!("subscribing to {}: {e}", self.name)))?;
+        Ok(Box::new(Typed::<M> {
+            name: self.name.to_owned(),
+            sub,
+            last: None,
+        }))
+    }
+}
+
+/// Records topics of the live graph into a bag.
+pub struct LiveRecorder {
     bag: Option<BagWriter>,
-    sensor_raw: Tap<radar_msgs::Observation>,
-    sensor_attacked: Tap<radar_msgs::Observation>,
-    attack_sensor: Tap<radar_msgs::Perturbation>,
-    cmd_raw: Tap<radar_msgs::Command>,
-    cmd_attacked: Tap<radar_msgs::Command>,
-    attack_actuator: Tap<radar_msgs::Perturbation>,
-    state: Tap<radar_msgs::PlantState>,
-    safety: Tap<radar_msgs::SafetyStatus>,
+    taps: Vec<Box<dyn Tap>>,
 }
 
-impl Recorder {
-    /// Creates the bag `dir` and the subscriptions.
-    pub(crate) fn new(node: &mut Node, dir: &Path) -> Result<Self, LaunchError> {
-        let mut bag = BagWriter::create(dir, WriterOptions::default())
-            .map_err(|e| LaunchError::Io(format!("--record {}: {e}", dir.display())))?;
-        let b = &mut bag;
-        let sensor_raw = Tap::new(node, topics::SENSOR_RAW, b)?;
-        let sensor_attacked = Tap::new(node, topics::SENSOR_ATTACKED, b)?;
-        let attack_sensor = Tap::new(node, topics::ATTACK_SENSOR, b)?;
-        let cmd_raw = Tap::new(node, topics::CMD_RAW, b)?;
-        let cmd_attacked = Tap::new(node, topics::CMD_ATTACKED, b)?;
-        let attack_actuator = Tap::new(node, topics::ATTACK_ACTUATOR, b)?;
-        let state = Tap::new(node, topics::STATE, b)?;
-        let safety = Tap::new(node, topics::SAFETY_STATUS, b)?;
-        let e = topics::EPISODE;
-        bag.add_topic(TopicSpec::from_topic(&e).with_qos(&[e.qos()]))
-            .map_err(io)?;
-        Ok(Recorder {
+impl std::fmt::Debug for LiveRecorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let topics: Vec<&str> = self.taps.iter().map(|t| t.name()).collect();
+        f.debug_struct("LiveRecorder")
+            .field("topics", &topics)
+            .field("messages", &self.message_count())
+            .field("finished", &self.bag.is_none())
+            .finish()
+    }
+}
+
+impl LiveRecorder {
+    /// Creates the bag `dir` (it must not exist, or be empty); no topic yet.
+    pub fn create(dir: &Path, options: WriterOptions) -> Result<Self, LaunchError> {
+        let bag = BagWriter::create(dir, options)
+            .map_err(|e| LaunchError::Io(format!("{}: {e}", dir.display())))?;
+        Ok(LiveRecorder {
             bag: Some(bag),
-            sensor_raw,
-            sensor_attacked,
-            attack_sensor,
-            cmd_raw,
-            cmd_attacked,
-            attack_actuator,
-            state,
-            safety,
+            taps: Vec::new(),
         })
     }
 
-    /// Writes every message waiting.
-    pub(crate) fn drain(&mut self) -> Result<(), LaunchError> {
-        let Some(bag) = self.bag.as_mut() else {
-            return Ok(());
-        };
-        self.sensor_raw.drain(bag)?;
-        self.sensor_attacked.drain(bag)?;
-        self.attack_sensor.drain(bag)?;
-        self.cmd_raw.drain(bag)?;
-        self.cmd_attacked.drain(bag)?;
-        self.attack_actuator.drain(bag)?;
-        self.state.drain(bag)?;
-        self.safety.drain(bag)
+    fn bag(&mut self) -> Result<&mut BagWriter, LaunchError> {
+        self.bag
+            .as_mut()
+            .ok_or_else(|| LaunchError::Io("the bag is already finished".into()))
     }
 
-    /// Writes one episode summary received by the launcher.
-    pub(crate) fn write_episode(
+    /// Subscribes to `info` on `node` and records what arrives.
+    pub fn record(&mut self, node: &mut Node, info: &TopicInfo) -> Result<(), LaunchError> {
+        self.add(info)?;
+        let tap = radar_msgs::visit(
+            info.type_name,
+            Subscribe {
+                node,
+                name: info.name,
+                qos: info.qos,
+            },
+        )
+        .map_err(|e| LaunchError::Input(format!("{}: {e}", info.name)))??;
+        self.taps.push(tap);
+        Ok(())
+    }
+
+    /// Adds `info` to the bag without subscribing: the caller already reads it and hands its
+    /// messages in through [`LiveRecorder::write`].
+    pub fn add(&mut self, info: &TopicInfo) -> Result<(), LaunchError> {
+        self.bag()?
+            .add_topic(TopicSpec::from_info(info).with_qos(&[info.qos]))
+            .map_err(|e| LaunchError::Io(format!("adding {} to the bag: {e}", info.name)))
+    }
+
+    /// Writes one message the caller received on `topic` (added with [`LiveRecorder::add`]).
+    pub fn write<M: RosMessage>(
         &mut self,
-        r: &radar_node_runtime::Received<radar_msgs::EpisodeSummary>,
+        topic: &str,
+        r: &Received<M>,
     ) -> Result<(), LaunchError> {
-        let Some(bag) = self.bag.as_mut() else {
-            return Ok(());
-        };
-        let log = r
-            .received_timestamp_ns
-            .filter(|&t| t > 0)
-            .map(|t| t as u64)
-            .unwrap_or_else(now_ns);
-        let publish = r
-            .source_timestamp_ns
-            .filter(|&t| t > 0)
-            .map(|t| t as u64)
-            .unwrap_or(log);
-        bag.write(topics::EPISODE.name(), &r.message, log, publish)
-            .map_err(|e| LaunchError::Io(format!("recording /radar/episode: {e}")))
+        let (log, publish) = times(r);
+        self.bag()?
+            .write(topic, &r.message, log, publish)
+            .map_err(|e| LaunchError::Io(format!("recording {topic}: {e}")))
     }
 
-    /// The topics among `names` whose publishers the recorder does not see yet.
-    fn unmatched<'a>(&self, names: &[&'a str]) -> Vec<&'a str> {
-        let all = [
-            (self.sensor_raw.matched(), self.sensor_raw.name),
-            (self.sensor_attacked.matched(), self.sensor_attacked.name),
-            (self.attack_sensor.matched(), self.attack_sensor.name),
-            (self.cmd_raw.matched(), self.cmd_raw.name),
-            (self.cmd_attacked.matched(), self.cmd_attacked.name),
-            (self.attack_actuator.matched(), self.attack_actuator.name),
-            (self.state.matched(), self.state.name),
-            (self.safety.matched(), self.safety.name),
-        ];
+    /// Writes every message waiting; returns how many were written.
+    pub fn drain(&mut self) -> Result<u64, LaunchError> {
+        let Some(bag) = self.bag.as_mut() else {
+            return Ok(0);
+        };
+        let mut n = 0;
+        for t in &mut self.taps {
+            n += t.drain(bag)?;
+        }
+        Ok(n)
+    }
+
+    /// Messages written so far.
+    pub fn message_count(&self) -> u64 {
+        self.bag.as_ref().map_or(0, BagWriter::message_count)
+    }
+
+    /// The topics among `names` on which the recorder does not see a publisher yet.
+    pub fn unmatched<'a>(&self, names: &[&'a str]) -> Vec<&'a str> {
         names
             .iter()
             .copied()
-            .filter(|n| !all.iter().any(|(m, name)| *m && name == n))
+            .filter(|n| !self.taps.iter().any(|t| t.name() == *n && t.matched()))
             .collect()
     }
 
-    /// Waits until the recorder sees a publisher on each of `names`.
-    pub(crate) fn wait_matched(
+    /// Waits until the recorder sees a publisher on each of `names`; `alive` is polled in
+    /// between (an error there ends the wait).
+    pub fn wait_matched(
         &self,
         names: &[&str],
         until: Instant,
@@ -233,9 +228,11 @@ impl Recorder {
         }
     }
 
-    /// Drains what is left and finishes the bag.
-    pub(crate) fn finish(&mut self) -> Result<(), LaunchError> {
+    /// Drains what is left and finishes the bag (also when draining failed); returns the
+    /// number of messages written. A second call does nothing.
+    pub fn finish(&mut self) -> Result<u64, LaunchError> {
         let drained = self.drain();
+        let count = self.message_count();
         let finished = match self.bag.take() {
             Some(bag) => bag
                 .finish()
@@ -243,6 +240,6 @@ impl Recorder {
                 .map_err(|e| LaunchError::Io(format!("finishing the bag: {e}"))),
             None => Ok(()),
         };
-        drained.and(finished)
+        drained.and(finished).map(|_| count)
     }
 }
