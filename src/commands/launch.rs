@@ -112,6 +112,9 @@ pub fn run(a: &LaunchArgs) -> anyhow::Result<()> {
     opts.bin_dir = a.bin_dir.clone();
     opts.timeout = Duration::from_secs(a.timeout);
     opts.record = a.record.clone();
+    // SIGINT / SIGTERM (Ctrl-C, timeout, Slurm, systemd) stop the nodes and finish the bag;
+    // the nodes also stop on their own if this process is killed outright.
+    opts.handle_signals = true;
     let report = launch(&opts)?;
     let s = &report.summary;
     print_summary(

@@ -20,7 +20,7 @@
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, ExitStatus, Stdio};
+use std::process::{Child, ChildStdin, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use radar_adversary_runtime::{LearnedAdversary, LearnedAttack};
@@ -92,6 +92,10 @@ pub struct LaunchOptions {
     /// Record every graph topic into this bag directory (must not exist, or be empty); the
     /// bag is finished at the end, also when the run fails.
     pub record: Option<PathBuf>,
+    /// Handle SIGINT / SIGTERM / SIGHUP (the command line sets it): the first one stops the
+    /// nodes (TERM, then KILL after a grace period), finishes the bag and returns
+    /// [`LaunchError::Interrupted`]. Off for library callers that own the process's signals.
+    pub handle_signals: bool,
 }
 
 impl LaunchOptions {
@@ -112,6 +116,7 @@ impl LaunchOptions {
             bin_dir: None,
             timeout: Duration::from_secs(600),
             record: None,
+            handle_signals: false,
         }
     }
 }
@@ -161,6 +166,10 @@ pub enum LaunchError {
     /// DDS or I/O failure of the launcher itself.
     #[error("launch: {0}")]
     Io(String),
+    /// SIGINT or SIGTERM arrived (with [`LaunchOptions::handle_signals`]): the nodes were
+    /// stopped and the bag finished.
+    #[error("launch: interrupted by a signal; the nodes were stopped")]
+    Interrupted,
 }
 
 /// The in-process closed loop with the graph's seeding (see the crate docs).
@@ -357,6 +366,8 @@ struct ChildNode {
     child: Child,
     log: PathBuf,
     exited: Option<ExitStatus>,
+    /// The write end of the node's stdin: closed when the launcher ends, which stops the node.
+    _pipe: Option<ChildStdin>,
 }
 
 impl ChildNode {
@@ -413,6 +424,9 @@ impl Drop for ChildNode {
 }
 
 fn check_alive(children: &mut [ChildNode], allow_sim_done: bool) -> Result<(), LaunchError> {
+    if radar_node_runtime::shutdown::requested() {
+        return Err(LaunchError::Interrupted);
+    }
     for c in children.iter_mut() {
         if let Some(st) = c.poll()
             && !(allow_sim_done && c.name == "sim" && st.success())
@@ -495,7 +509,7 @@ fn launch_inner(
         .namespace("/radar")
         .args(["radar-launch"])
         .env(vars)
-        .handle_signals(false)
+        .handle_signals(opts.handle_signals)
         .build()
         .map_err(|e| LaunchError::Io(e.to_string()))?;
     let summaries = node
@@ -564,18 +578,22 @@ fn launch_inner(
             .env("ROS_DOMAIN_ID", &domain)
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("ROS_LOCALHOST_ONLY")
-            .stdin(Stdio::null())
+            // The node stops when this pipe closes: when the launcher ends, however it ends.
+            .env(radar_node_runtime::shutdown::PARENT_PIPE_VAR, "stdin")
+            .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(file);
-        let child = cmd
+        let mut child = cmd
             .spawn()
             .map_err(|e| LaunchError::Io(format!("starting {bin}: {e}")))?;
         log::debug!("started {name} (pid {})", child.id());
+        let pipe = child.stdin.take();
         children.push(ChildNode {
             name,
             child,
             log,
             exited: None,
+            _pipe: pipe,
         });
         if name == "safety_monitor" {
             // Match the monitor's summaries before anything runs.

@@ -255,6 +255,7 @@ impl Node {
         let use_sim_time = params.use_sim_time()?;
         if options.handle_signals {
             shutdown::install_signal_handlers().map_err(RuntimeError::Other)?;
+            shutdown::watch_parent_pipe();
         }
 
         let participant = participant(&env)?;

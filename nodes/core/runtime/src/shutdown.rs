@@ -3,6 +3,11 @@
 //! The first signal sets a process-wide flag and wakes every node blocked in a wait, so the
 //! node's loop sees [`requested`] and returns normally (exit code 0). A second signal while the
 //! node is still shutting down ends the process at once with exit code 130.
+//!
+//! Supervision: a process started with [`PARENT_PIPE_VAR`]` = stdin` (as `radar launch`
+//! starts its nodes, with a pipe it holds open on stdin) also shuts down when that pipe
+//! closes, which the kernel does when the supervisor dies by any means, `kill -9` included: a
+//! node never outlives its launcher.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, Weak};
@@ -49,6 +54,35 @@ pub(crate) fn register_waker(waker: &Arc<Waker>) {
     if requested() {
         let _ = waker.wake();
     }
+}
+
+/// Environment variable naming the pipe whose end means "the supervisor is gone"; its one
+/// accepted value is `stdin`.
+pub const PARENT_PIPE_VAR: &str = "RADAR_PARENT_PIPE";
+
+static WATCHING: OnceLock<()> = OnceLock::new();
+
+/// With [`PARENT_PIPE_VAR`]` = stdin`, starts (once per process) a thread that reads stdin
+/// until end of file or an error, then requests shutdown. Without it, does nothing.
+pub fn watch_parent_pipe() {
+    if std::env::var(PARENT_PIPE_VAR).ok().as_deref() != Some("stdin") {
+        return;
+    }
+    WATCHING.get_or_init(|| {
+        let spawned = std::thread::Builder::new()
+            .name("parent-pipe".into())
+            .spawn(|| {
+                use std::io::Read as _;
+                let mut stdin = std::io::stdin();
+                let mut buf = [0u8; 64];
+                while matches!(stdin.read(&mut buf), Ok(n) if n > 0) {}
+                log::warn!("the supervising process is gone (its pipe closed); stopping");
+                request();
+            });
+        if let Err(e) = spawned {
+            log::warn!("cannot watch the supervisor's pipe: {e}");
+        }
+    });
 }
 
 /// Installs the signal handlers (once per process; later calls return the first result).
