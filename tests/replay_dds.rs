@@ -500,3 +500,82 @@ fn record_writes_a_re_sent_step_once() {
         .collect();
     assert_eq!(steps, [(0, 0), (0, 1), (0, 2), (1, 0)]);
 }
+
+/// `radar record` killed with SIGKILL at a random moment loses at most its last chunk, which
+/// it closes once a second (`--max-chunk-age`): the recovered bag holds every step published
+/// up to about a second before the kill, in order, with no gap.
+#[test]
+fn a_killed_recorder_keeps_all_but_its_last_second() {
+    use radar_msgs::{PlantState, topics};
+    const KILL_DOMAIN: &str = "91";
+    let bag = fresh("record-kill9");
+    let mut child = on_domain(
+        KILL_DOMAIN,
+        &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
+    )
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    let mut node = radar_node_runtime::NodeOptions::new("kill9_test_sim")
+        .args(["test"])
+        .env([
+            ("ROS_DOMAIN_ID", KILL_DOMAIN),
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+        ])
+        .handle_signals(false)
+        .build()
+        .unwrap();
+    let publisher = node.publisher(topics::STATE).unwrap();
+    let started = std::time::Instant::now();
+    while publisher.subscription_count() == 0 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "radar record never matched"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // A random kill time in [2, 4) s, from the clock (printed, to rerun a failure by hand).
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    let kill_after = Duration::from_millis(2000 + u64::from(nanos % 2000));
+    eprintln!("killing radar record after {kill_after:?}");
+    let t0 = std::time::Instant::now();
+    let mut sent_at = Vec::new();
+    let mut step = 0u32;
+    while t0.elapsed() < kill_after {
+        let state = PlantState {
+            step,
+            ..PlantState::default()
+        };
+        publisher.publish(&state).unwrap();
+        sent_at.push(t0.elapsed());
+        step += 1;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    let report = radar_bags::recover(&bag).unwrap();
+    let steps: Vec<u32> = BagReader::open(&bag)
+        .unwrap()
+        .messages()
+        .map(|m| PlantState::from_cdr(&m.unwrap().data).unwrap().step)
+        .collect();
+    assert_eq!(
+        steps,
+        (0..steps.len() as u32).collect::<Vec<_>>(),
+        "{report}"
+    );
+    // Everything sent up to 1.5 s before the kill (1 s chunk age + a drain cycle + slack).
+    let must = sent_at
+        .iter()
+        .filter(|&&t| t + Duration::from_millis(1500) < kill_after)
+        .count();
+    assert!(
+        steps.len() >= must,
+        "recovered {} of {} steps; all sent up to 1.5 s before the kill ({must}) must survive",
+        steps.len(),
+        sent_at.len()
+    );
+}

@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
 use clap::Args;
-use radar_bags::WriterOptions;
 use radar_launch::LiveRecorder;
 use radar_msgs::topics::{self, TopicInfo};
 use radar_node_runtime::{NodeOptions, WaitOutcome};
@@ -24,6 +23,10 @@ pub struct RecordArgs {
     /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
+    /// Close a chunk (and hand it to the OS) once it is this many seconds old, as well as at
+    /// 1 MiB: the most of the recording a crash or `kill -9` can lose.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    max_chunk_age: f64,
 }
 
 pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
@@ -49,13 +52,19 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
     {
         bail!("--duration must be a positive number of seconds, got {d}");
     }
+    if !(a.max_chunk_age.is_finite() && a.max_chunk_age > 0.0 && a.max_chunk_age <= 3600.0) {
+        bail!(
+            "--max-chunk-age must be a number of seconds in (0, 3600], got {}",
+            a.max_chunk_age
+        );
+    }
     let mut node = NodeOptions::new("radar_record")
         .args(["radar"])
         .handle_signals(true)
         .build()
         .context("starting the DDS participant")?;
-    let mut rec =
-        LiveRecorder::create(&a.output, WriterOptions::default()).context("creating the bag")?;
+    let options = LiveRecorder::options(Duration::from_secs_f64(a.max_chunk_age));
+    let mut rec = LiveRecorder::create(&a.output, options).context("creating the bag")?;
     for info in &infos {
         rec.record(&mut node, info)?;
     }

@@ -5,7 +5,9 @@
 //! spans more than `--max-bag-duration`, each file listing every topic. Crash safety: the
 //! writer closes MCAP chunks itself (every [`WriterOptions::chunk_size`] bytes) and hands each
 //! closed chunk to the operating system at once, so `kill -9` loses at most the chunk being
-//! filled; `metadata.yaml` is rewritten atomically when the bag is created, at every split,
+//! filled — and with [`WriterOptions::chunk_max_age`] a chunk is also closed once it has been
+//! open that long (wall clock, checked on each write and on [`BagWriter::tick`]), so a slow
+//! topic cannot keep minutes of data in memory; `metadata.yaml` is rewritten atomically when the bag is created, at every split,
 //! every [`WriterOptions::metadata_interval`] and on [`BagWriter::finish`].
 
 use std::collections::{BTreeMap, HashMap};
@@ -80,6 +82,11 @@ pub struct WriterOptions {
     /// Also close a chunk when its first message is older than this (log time, ns) at the
     /// arrival of a new one; `None` (default): by size only.
     pub chunk_interval_ns: Option<u64>,
+    /// Also close a chunk once it has been open this long (wall clock), on the next write or
+    /// [`BagWriter::tick`]: the most a crash of a live recorder loses. `None` (default): no
+    /// age limit, so the bytes depend only on the data (recordings that must be the same
+    /// bytes run to run, e.g. training bags).
+    pub chunk_max_age: Option<Duration>,
     /// Split to a new file once the current one has this many bytes on disk
     /// (`--max-bag-size`); files overshoot by at most one compressed chunk. `None`: no limit.
     pub max_bag_size: Option<u64>,
@@ -107,6 +114,7 @@ impl Default for WriterOptions {
             compression_threads: 0,
             chunk_size: 1 << 20,
             chunk_interval_ns: None,
+            chunk_max_age: None,
             max_bag_size: None,
             max_bag_duration_ns: None,
             metadata_interval: Some(Duration::from_secs(2)),
@@ -278,9 +286,12 @@ pub(crate) struct McapFile {
     written: Arc<AtomicU64>,
     chunk_size: u64,
     chunk_interval_ns: Option<u64>,
+    chunk_max_age: Option<Duration>,
     sync: SyncPolicy,
     chunk_bytes: u64,
     chunk_first_log: Option<u64>,
+    /// When the open chunk got its first message.
+    chunk_opened: Option<Instant>,
     stats: FileMetadata,
     first_last: Option<(u64, u64)>,
 }
@@ -326,9 +337,11 @@ impl McapFile {
             written,
             chunk_size: options.chunk_size.max(1),
             chunk_interval_ns: options.chunk_interval_ns,
+            chunk_max_age: options.chunk_max_age,
             sync: options.sync,
             chunk_bytes: 0,
             chunk_first_log: None,
+            chunk_opened: None,
             first_last: None,
         };
         // rosbag2 records the distro in every file it opens.
@@ -394,7 +407,7 @@ impl McapFile {
         publish_time: u64,
         data: &[u8],
     ) -> Result<bool, BagError> {
-        let mut closed = false;
+        let mut closed = self.close_aged_chunk()?;
         if let (Some(interval), Some(first)) = (self.chunk_interval_ns, self.chunk_first_log)
             && log_time.saturating_sub(first) >= interval
         {
@@ -414,6 +427,7 @@ impl McapFile {
             )
             .map_err(|e| BagError::mcap(&path, e))?;
         self.chunk_first_log.get_or_insert(log_time);
+        self.chunk_opened.get_or_insert_with(Instant::now);
         self.chunk_bytes += message_record_len(data.len());
         self.first_last = Some(match self.first_last {
             None => (log_time, log_time),
@@ -440,7 +454,20 @@ impl McapFile {
         }
         self.chunk_bytes = 0;
         self.chunk_first_log = None;
+        self.chunk_opened = None;
         Ok(())
+    }
+
+    /// Closes the open chunk when it is older than `chunk_max_age`; returns whether it did.
+    pub(crate) fn close_aged_chunk(&mut self) -> Result<bool, BagError> {
+        let aged = match (self.chunk_max_age, self.chunk_opened) {
+            (Some(age), Some(opened)) => opened.elapsed() >= age,
+            _ => false,
+        };
+        if aged {
+            self.flush_chunk()?;
+        }
+        Ok(aged)
     }
 
     pub(crate) fn write_metadata_record(
@@ -833,6 +860,27 @@ impl BagWriter {
         self.file = Some(file);
         self.channels.iter_mut().for_each(|c| *c = None);
         Ok(())
+    }
+
+    /// Closes the open chunk if it is older than [`WriterOptions::chunk_max_age`] (and then
+    /// rewrites `metadata.yaml` when [`WriterOptions::metadata_interval`] is due). A live
+    /// recorder calls it between waits, so a chunk never stays open much longer than the age
+    /// limit, messages or not. Returns whether a chunk was closed.
+    pub fn tick(&mut self) -> Result<bool, BagError> {
+        self.guarded(|w| {
+            let Some(file) = w.file.as_mut() else {
+                return Ok(false);
+            };
+            let closed = file.close_aged_chunk()?;
+            if closed
+                && w.options
+                    .metadata_interval
+                    .is_some_and(|interval| w.last_metadata.elapsed() >= interval)
+            {
+                w.write_metadata_yaml()?;
+            }
+            Ok(closed)
+        })
     }
 
     /// Closes the open chunk, hands it to the operating system and rewrites `metadata.yaml`:

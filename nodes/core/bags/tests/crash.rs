@@ -59,6 +59,44 @@ fn steps(dir: &Path) -> Vec<u32> {
 }
 
 #[test]
+fn an_aged_chunk_is_closed_by_tick_without_a_new_message() {
+    let tmp = TempDir::new("aged");
+    let dir = tmp.join("bag");
+    let options = WriterOptions {
+        chunk_max_age: Some(std::time::Duration::from_millis(50)),
+        ..WriterOptions::default()
+    };
+    let mut bag = BagWriter::create(&dir, options).expect("create");
+    for i in 0..3 {
+        bag.write("/radar/sensor/raw", &message(i), 1_000 + i, 1_000 + i)
+            .expect("write");
+    }
+    // Far below the 1 MiB size limit: only the age closes this chunk.
+    assert!(!bag.tick().expect("tick"), "a fresh chunk is not closed");
+    std::thread::sleep(std::time::Duration::from_millis(80));
+    assert!(bag.tick().expect("tick"), "a 50 ms old chunk is closed");
+    assert!(!bag.tick().expect("tick"), "no chunk open");
+    bag.write("/radar/sensor/raw", &message(3), 2_000, 2_000)
+        .expect("write");
+    std::mem::forget(bag);
+    let recovered = recover(&dir).expect("recover");
+    assert_eq!(recovered.message_count, 3, "{recovered}");
+    assert_eq!(steps(&dir), [0, 1, 2]);
+}
+
+#[test]
+fn without_an_age_limit_tick_keeps_the_chunk_open() {
+    let tmp = TempDir::new("no-age");
+    let dir = tmp.join("bag");
+    let mut bag = BagWriter::create(&dir, WriterOptions::default()).expect("create");
+    bag.write("/radar/sensor/raw", &message(0), 1_000, 1_000)
+        .expect("write");
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    assert!(!bag.tick().expect("tick"));
+    bag.finish().expect("finish");
+}
+
+#[test]
 fn a_forgotten_writer_loses_only_the_open_chunk() {
     let tmp = TempDir::new("forget");
     let dir = tmp.join("bag");

@@ -32,7 +32,7 @@ use radar_node_runtime::{Node, NodeOptions};
 use radar_policy_runtime::FrozenPolicy;
 
 mod record;
-pub use record::LiveRecorder;
+pub use record::{LIVE_CHUNK_MAX_AGE, LiveRecorder};
 
 pub use radar_adversary_runtime::LearnedKind;
 
@@ -516,7 +516,7 @@ fn launch_inner(
         .subscription(topics::EPISODE)
         .map_err(|e| LaunchError::Io(e.to_string()))?;
     if let Some(dir) = &opts.record {
-        let mut rec = LiveRecorder::create(dir, radar_bags::WriterOptions::default())
+        let mut rec = LiveRecorder::create(dir, LiveRecorder::options(LIVE_CHUNK_MAX_AGE))
             .map_err(|e| LaunchError::Io(format!("--record {e}")))?;
         for t in GRAPH_RECORDED {
             rec.record(&mut node, t)?;

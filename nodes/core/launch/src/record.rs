@@ -108,6 +108,10 @@ impl TypeVisitor for Subscribe<'_> {
     }
 }
 
+/// The default age at which a live recorder closes a chunk: a crash (`kill -9`, power loss
+/// after the OS wrote it) loses at most about this much of the recording.
+pub const LIVE_CHUNK_MAX_AGE: Duration = Duration::from_secs(1);
+
 /// Records topics of the live graph into a bag.
 pub struct LiveRecorder {
     bag: Option<BagWriter>,
@@ -126,6 +130,15 @@ impl std::fmt::Debug for LiveRecorder {
 }
 
 impl LiveRecorder {
+    /// The writer options of a live recording: the defaults, with chunks closed at
+    /// `max_chunk_age` (see [`LIVE_CHUNK_MAX_AGE`]) as well as at 1 MiB.
+    pub fn options(max_chunk_age: Duration) -> WriterOptions {
+        WriterOptions {
+            chunk_max_age: Some(max_chunk_age),
+            ..WriterOptions::default()
+        }
+    }
+
     /// Creates the bag `dir` (it must not exist, or be empty); no topic yet.
     pub fn create(dir: &Path, options: WriterOptions) -> Result<Self, LaunchError> {
         let bag = BagWriter::create(dir, options)
@@ -178,7 +191,9 @@ impl LiveRecorder {
             .map_err(|e| LaunchError::Io(format!("recording {topic}: {e}")))
     }
 
-    /// Writes every message waiting; returns how many were written.
+    /// Writes every message waiting, then closes the open chunk if it is older than the
+    /// options' `chunk_max_age`; returns how many messages were written. Call it between
+    /// waits.
     pub fn drain(&mut self) -> Result<u64, LaunchError> {
         let Some(bag) = self.bag.as_mut() else {
             return Ok(0);
@@ -187,6 +202,8 @@ impl LiveRecorder {
         for t in &mut self.taps {
             n += t.drain(bag)?;
         }
+        bag.tick()
+            .map_err(|e| LaunchError::Io(format!("closing a chunk: {e}")))?;
         Ok(n)
     }
 
