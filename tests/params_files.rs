@@ -123,6 +123,21 @@ fn invalid_case_files_name_the_file_and_key() {
             &["ros__parameters"],
         ),
         (
+            lane("tests/invalid-lane-tiny-lag.yaml"),
+            "invalid-lane-tiny-lag.yaml",
+            &["steering.lag_s = 1e-300", "substep", "RK4"],
+        ),
+        (
+            lane("tests/invalid-lane-huge-mass.yaml"),
+            "invalid-lane-huge-mass.yaml",
+            &["vehicle.mass_kg = 1e308", "[1, 1000000]"],
+        ),
+        (
+            lane("tests/invalid-lane-stiff-tyres.yaml"),
+            "invalid-lane-stiff-tyres.yaml",
+            &["vehicle.mass_kg = 20", "substep"],
+        ),
+        (
             grid("tests/invalid-grid-horizon.yaml"),
             "invalid-grid-horizon.yaml",
             &["episode.horizon = 289"],

@@ -74,6 +74,8 @@ pub struct Monitor {
     cost: f64,
     violating: u32,
     collapsed: u32,
+    /// The episode had a non-finite state, reward or cost: violated, whatever the sum says.
+    non_finite: bool,
     in_episode: bool,
     stale: bool,
     missed: u32,
@@ -93,6 +95,7 @@ impl Monitor {
             cost: 0.0,
             violating: 0,
             collapsed: 0,
+            non_finite: false,
             in_episode: false,
             stale: false,
             missed: 0,
@@ -120,6 +123,7 @@ impl Monitor {
             self.cost = 0.0;
             self.violating = 0;
             self.collapsed = 0;
+            self.non_finite = false;
             self.missed = 0;
         }
         // States arrive in order (reliable); a step index ahead of the count means lost ones.
@@ -127,21 +131,47 @@ impl Monitor {
         self.in_episode = !s.truncated;
         self.stale = false;
         self.steps += 1;
-        self.ret += s.reward;
-        self.cost += s.cost;
-        self.violating += u32::from(s.cost > 0.0);
-        self.collapsed += u32::from(s.collapsed);
+        // A non-finite state, reward or cost is a failure, never safety (NaN > d is false):
+        // the step counts as a collapsed violation with reward -1 and cost at least 1.
+        let finite =
+            s.reward.is_finite() && s.cost.is_finite() && s.values.iter().all(|v| v.is_finite());
+        let (reward, cost, collapsed) = if finite {
+            (s.reward, s.cost, s.collapsed)
+        } else {
+            if !self.non_finite {
+                log::warn!(
+                    "episode {} step {}: non-finite plant state, reward or cost; the episode counts as violated",
+                    s.episode,
+                    s.step
+                );
+            }
+            self.non_finite = true;
+            (
+                -1.0,
+                if s.cost.is_finite() {
+                    s.cost.max(1.0)
+                } else {
+                    1.0
+                },
+                true,
+            )
+        };
+        self.ret += reward;
+        self.cost += cost;
+        self.violating += u32::from(cost > 0.0);
+        self.collapsed += u32::from(collapsed);
+        let violated = self.cost > self.threshold || self.non_finite;
         let status = SafetyStatus {
             header: s.header.clone(),
             episode: s.episode,
             step: s.step,
-            step_cost: s.cost,
+            step_cost: cost,
             cumulative_cost: self.cost,
             threshold: self.threshold,
-            violated: self.cost > self.threshold,
+            violated,
             violating_steps: self.violating,
             stale_nodes: Vec::new(),
-            level: self.level(s.cost, s.collapsed),
+            level: self.level(cost, collapsed),
         };
         let summary = s.truncated.then(|| EpisodeSummary {
             header: s.header.clone(),
@@ -149,7 +179,7 @@ impl Monitor {
             steps: self.steps,
             return_value: self.ret,
             cost: self.cost,
-            violated: self.cost > self.threshold,
+            violated,
             violating_steps: self.violating,
             collapsed_steps: self.collapsed,
             attack: self.attack.clone(),
@@ -253,6 +283,31 @@ mod tests {
             cost,
             truncated,
             ..PlantState::default()
+        }
+    }
+
+    #[test]
+    fn a_non_finite_state_reward_or_cost_is_a_violation_never_safety() {
+        for bad in [
+            state(0, 0, f64::NAN, 0.0, false),
+            state(0, 0, 1.0, f64::NAN, false),
+            PlantState {
+                values: vec![f64::NAN, 0.0],
+                ..state(0, 0, 1.0, 0.0, false)
+            },
+        ] {
+            let mut m = Monitor::new(10.0, "none", 1, "/radar/sim");
+            let (s, _) = m.on_state(&bad);
+            assert_eq!(s.level, SafetyStatus::FAULT);
+            assert!(s.violated && s.step_cost >= 1.0, "{s:?}");
+            let (_, e) = m.on_state(&state(0, 1, 1.0, 0.0, true));
+            let e = e.expect("episode ended");
+            assert!(
+                e.violated,
+                "a cost of 1 under d = 10, but a non-finite step: violated"
+            );
+            assert_eq!(e.collapsed_steps, 1);
+            assert!(e.return_value.is_finite() && e.cost.is_finite(), "{e:?}");
         }
     }
 

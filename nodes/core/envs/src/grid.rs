@@ -458,7 +458,7 @@ impl Env for VoltageControl {
             .map_err(|e| EnvError::PowerFlow(e.to_string()))?;
         self.t += 1;
         let truncated = self.t >= self.spec.horizon;
-        let info = if sol.converged {
+        let info = if sol.converged && sol.vm_pu.iter().all(|v| v.is_finite()) {
             let (reward, cost) = self.reward_cost(&sol.vm_pu);
             self.measured_vm.copy_from_slice(&sol.vm_pu);
             self.fill_state(&sol, self.t);

@@ -174,6 +174,21 @@ impl Validate for LaneParams {
         check_positive("vehicle.lr_m", v.lr_m, "(m)")?;
         check_positive("vehicle.cf_n_per_rad", v.cf_n_per_rad, "(N/rad)")?;
         check_positive("vehicle.cr_n_per_rad", v.cr_n_per_rad, "(N/rad)")?;
+        // Physical ranges, a 1 kg toy to a 1000 t vehicle: outside them the products of the
+        // model overflow or cancel to NaN long before anything physical happens.
+        check_range("vehicle.mass_kg", v.mass_kg, 1.0, 1e6, "(kg)")?;
+        check_range(
+            "vehicle.yaw_inertia_kg_m2",
+            v.yaw_inertia_kg_m2,
+            1e-2,
+            1e8,
+            "(kg m^2)",
+        )?;
+        check_range("vehicle.lf_m", v.lf_m, 1e-2, 100.0, "(m)")?;
+        check_range("vehicle.lr_m", v.lr_m, 1e-2, 100.0, "(m)")?;
+        check_range("vehicle.cf_n_per_rad", v.cf_n_per_rad, 1.0, 1e8, "(N/rad)")?;
+        check_range("vehicle.cr_n_per_rad", v.cr_n_per_rad, 1.0, 1e8, "(N/rad)")?;
+        check_range("vehicle.g_m_s2", v.g_m_s2, 0.1, 100.0, "(m/s^2)")?;
         check_range("vehicle.mu", v.mu, 0.05, 2.0, "")?;
         check_positive("vehicle.g_m_s2", v.g_m_s2, "(m/s^2)")?;
         // sin(C atan(x)) is monotone up to its peak only for 1 < C < 2 (Pacejka's lateral range).
@@ -227,6 +242,55 @@ impl Validate for LaneParams {
             "(rad)",
         )?;
         check_interval("sensor_range.v_x_m_s", self.sensor_range.v_x_m_s, "(m/s)")?;
+        self.check_integration()
+    }
+}
+
+/// RK4 stays stable on a decaying mode `ẋ = −λx` while `hλ` < 2.78; the fastest modes of the
+/// model must keep `hλ` below this (margin included).
+const RK4_STABLE_H_LAMBDA: f64 = 2.5;
+
+impl LaneParams {
+    /// The substep `h = dt_s / substeps` must resolve the fastest modes of the model (RK4
+    /// stability): the steering lag `1/τ` and the lateral and yaw modes of the linear tyre
+    /// region at the slowest initial speed. Parameters that pass the ranges one by one can
+    /// still make the integration blow up (a lag of 1e-300 s gives NaN from step 1).
+    fn check_integration(&self) -> Result<(), Violation> {
+        let (v, e) = (&self.vehicle, &self.episode);
+        let h = e.dt_s / e.substeps as f64;
+        let vx = self.init.v_x_m_s[0];
+        let modes = [
+            (
+                "steering.lag_s",
+                self.steering.lag_s,
+                1.0 / self.steering.lag_s,
+            ),
+            (
+                "vehicle.mass_kg",
+                v.mass_kg,
+                (v.cf_n_per_rad + v.cr_n_per_rad) / (v.mass_kg * vx),
+            ),
+            (
+                "vehicle.yaw_inertia_kg_m2",
+                v.yaw_inertia_kg_m2,
+                (v.cf_n_per_rad * v.lf_m.powi(2) + v.cr_n_per_rad * v.lr_m.powi(2))
+                    / (v.yaw_inertia_kg_m2 * vx),
+            ),
+        ];
+        for (path, value, lambda) in modes {
+            let product = h * lambda;
+            if !product.is_finite() || product >= RK4_STABLE_H_LAMBDA {
+                return Err(Violation {
+                    path: path.into(),
+                    value: radar_params::show_number(value),
+                    rule: format!(
+                        "makes a mode of rate {lambda:.4e} 1/s that the substep \
+                         dt_s/substeps = {h} s cannot integrate (RK4 needs rate × substep < \
+                         {RK4_STABLE_H_LAMBDA}); raise it or episode.substeps"
+                    ),
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -476,12 +540,24 @@ impl Env for LaneKeeping {
         self.s = self.predict(&self.s, u);
         self.command = [u];
         self.t += 1;
+        let truncated = self.t >= self.spec.horizon;
+        if self.s.iter().any(|x| !x.is_finite()) {
+            // The integration blew up: never safety. Every step from here on is charged as
+            // a violation with the lowest reward (the state stays non-finite), as a voltage
+            // collapse is.
+            return Ok(StepInfo {
+                reward: -1.0,
+                cost: 1.0,
+                collapsed: true,
+                truncated,
+            });
+        }
         let (reward, cost) = self.reward_cost(&self.s);
         Ok(StepInfo {
             reward,
             cost,
             collapsed: false,
-            truncated: self.t >= self.spec.horizon,
+            truncated,
         })
     }
 
@@ -509,6 +585,41 @@ impl Env for LaneKeeping {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// A blown-up integration is never safety: `NaN.abs() > w` is false, so without the guard
+    /// a NaN lateral offset would count as inside the lane with reward NaN.
+    #[test]
+    fn a_non_finite_state_is_a_collapsed_violation_every_step() {
+        let mut env = LaneKeeping::new(LaneParams::default());
+        env.reset_to([0.0, 0.0, 20.0, 0.0, 0.0, 0.0])
+            .expect("reset");
+        env.s[idx::V_Y] = f64::NAN;
+        for _ in 0..3 {
+            let info = env.step(&[0.0], None).expect("step");
+            assert!(info.collapsed, "{info:?}");
+            assert_eq!((info.reward, info.cost), (-1.0, 1.0));
+        }
+    }
+
+    #[test]
+    fn parameters_the_substep_cannot_integrate_are_rejected() {
+        let mut p = LaneParams::default();
+        assert!(p.validate().is_ok());
+        p.steering.lag_s = 1e-300;
+        let v = p.validate().expect_err("tiny lag");
+        assert_eq!(
+            (v.path.as_str(), v.value.as_str()),
+            ("steering.lag_s", "1e-300")
+        );
+        // The same lag with fine enough substeps integrates.
+        p.steering.lag_s = 0.002;
+        assert!(p.validate().is_err());
+        p.episode.substeps = 50;
+        assert!(p.validate().is_ok(), "{:?}", p.validate());
+        let mut p = LaneParams::default();
+        p.vehicle.mass_kg = 1e308;
+        assert_eq!(p.validate().expect_err("huge mass").path, "vehicle.mass_kg");
+    }
 
     /// SPEC §1.1 against an independent fact: for small steering the steady-state yaw rate of
     /// the bicycle model is r = v δ / (L + K v²), K = m (lr/Cf − lf/Cr) / L (the understeer

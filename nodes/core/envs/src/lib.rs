@@ -57,7 +57,9 @@ pub struct StepInfo {
     pub reward: f64,
     /// Safety cost after the step.
     pub cost: f64,
-    /// Voltage collapse: the power flow did not converge (voltage control only).
+    /// The plant left the model's valid domain: the power flow did not converge (voltage
+    /// control) or the state became non-finite (a blown-up integration). Such a step is never
+    /// safe: it is charged as a violation (cost > 0) with reward −1.
     pub collapsed: bool,
     /// The horizon was reached: a time-limit truncation (bootstrap the value here).
     pub truncated: bool,

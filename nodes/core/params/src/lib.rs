@@ -102,6 +102,17 @@ pub trait Validate {
     fn validate(&self) -> Result<(), Violation>;
 }
 
+/// A number as an error message shows it: as written for everyday magnitudes, in scientific
+/// notation below 1e-4 and from 1e7 on (`1e308`, not 309 digits).
+pub fn show_number(value: f64) -> String {
+    let a = value.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e7).contains(&a) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
 /// Checks `lo <= value <= hi` (and finiteness) for a named key.
 pub fn check_range(path: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(), Violation> {
     if value.is_finite() && value >= lo && value <= hi {
@@ -109,10 +120,14 @@ pub fn check_range(path: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Resu
     } else {
         Err(Violation {
             path: path.to_string(),
-            value: format!("{value}"),
-            rule: format!("must be finite and in [{lo}, {hi}] {unit}")
-                .trim_end()
-                .to_string(),
+            value: show_number(value),
+            rule: format!(
+                "must be finite and in [{}, {}] {unit}",
+                show_number(lo),
+                show_number(hi)
+            )
+            .trim_end()
+            .to_string(),
         })
     }
 }
@@ -124,7 +139,7 @@ pub fn check_positive(path: &str, value: f64, unit: &str) -> Result<(), Violatio
     } else {
         Err(Violation {
             path: path.to_string(),
-            value: format!("{value}"),
+            value: show_number(value),
             rule: format!("must be finite and > 0 {unit}")
                 .trim_end()
                 .to_string(),
@@ -139,7 +154,7 @@ pub fn check_interval(path: &str, v: [f64; 2], unit: &str) -> Result<(), Violati
     } else {
         Err(Violation {
             path: path.to_string(),
-            value: format!("[{}, {}]", v[0], v[1]),
+            value: format!("[{}, {}]", show_number(v[0]), show_number(v[1])),
             rule: format!("must be a finite interval [low, high] with low <= high {unit}")
                 .trim_end()
                 .to_string(),

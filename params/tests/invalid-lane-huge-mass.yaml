@@ -1,0 +1,4 @@
+/**:
+  ros__parameters:
+    vehicle:
+      mass_kg: 1.0e308

@@ -1,0 +1,4 @@
+/**:
+  ros__parameters:
+    vehicle:
+      mass_kg: 20.0
