@@ -125,6 +125,17 @@ pub enum BagError {
         /// What is wrong.
         reason: String,
     },
+    /// A file the bag's `metadata.yaml` lists resolves outside the bag directory (a symbolic
+    /// link out of it): it is neither read nor rewritten.
+    #[error("{}: `{name}` is not inside the bag directory ({reason}); it is neither read nor rewritten", .dir.display())]
+    OutsideBag {
+        /// The bag directory.
+        dir: PathBuf,
+        /// The name as listed.
+        name: String,
+        /// Where it leads.
+        reason: String,
+    },
     /// A file the bag's `metadata.yaml` lists does not exist.
     #[error("{}: listed in metadata.yaml but missing", .path.display())]
     MissingFile {

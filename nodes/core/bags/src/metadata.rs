@@ -245,19 +245,20 @@ impl BagMetadata {
         let mut relative_file_paths = Vec::new();
         if let Some(list) = p.opt_seq(info, "relative_file_paths")? {
             for (i, item) in list.iter().enumerate() {
-                relative_file_paths.push(
-                    item.as_str()
-                        .ok_or_else(|| p.bad(&format!("relative_file_paths[{i}]"), "not a string"))?
-                        .to_owned(),
-                );
+                let key = format!("relative_file_paths[{i}]");
+                let name = item.as_str().ok_or_else(|| p.bad(&key, "not a string"))?;
+                check_relative(name).map_err(|why| p.bad(&key, &format!("`{name}` {why}")))?;
+                relative_file_paths.push(name.to_owned());
             }
         }
         let mut files = Vec::new();
         if let Some(list) = p.opt_seq(info, "files")? {
             for (i, item) in list.iter().enumerate() {
                 let fp = p.child(&format!("files[{i}]"));
+                let path = fp.string(item, "path")?;
+                check_relative(&path).map_err(|why| fp.bad("path", &format!("`{path}` {why}")))?;
                 files.push(FileMetadata {
-                    path: fp.string(item, "path")?,
+                    path,
                     starting_time_ns: fp.nested_u64(
                         item,
                         "starting_time",
@@ -471,6 +472,47 @@ pub fn parse_offered_qos_profiles(
         });
     }
     Ok(out)
+}
+
+/// Checks that a file name from `metadata.yaml` stays inside the bag directory: relative,
+/// not empty, no `..`, no root or drive prefix. Returns why not.
+pub(crate) fn check_relative(name: &str) -> Result<(), &'static str> {
+    use std::path::Component;
+    if name.is_empty() {
+        return Err("is empty");
+    }
+    for c in Path::new(name).components() {
+        match c {
+            Component::Normal(_) | Component::CurDir => {}
+            Component::ParentDir => return Err("leaves the bag directory (`..`)"),
+            Component::RootDir | Component::Prefix(_) => {
+                return Err("is an absolute path; files must lie inside the bag directory");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The path of the bag file `name` inside `dir`, refusing one that leaves it: lexically (see
+/// [`check_relative`]) or through a symbolic link. A name that does not exist yet is returned
+/// as is (the caller reports it missing).
+pub(crate) fn inside_bag(dir: &Path, name: &str) -> Result<PathBuf, BagError> {
+    let outside = |reason: String| BagError::OutsideBag {
+        dir: dir.to_owned(),
+        name: name.to_owned(),
+        reason,
+    };
+    check_relative(name).map_err(|why| outside(why.to_owned()))?;
+    let path = dir.join(name);
+    if fs::symlink_metadata(&path).is_err() {
+        return Ok(path);
+    }
+    let real = fs::canonicalize(&path).map_err(|e| BagError::io(&path, e))?;
+    let root = fs::canonicalize(dir).map_err(|e| BagError::io(dir, e))?;
+    if !real.starts_with(&root) {
+        return Err(outside(format!("it leads to {}", real.display())));
+    }
+    Ok(path)
 }
 
 #[cfg(test)]

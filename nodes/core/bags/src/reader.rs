@@ -636,7 +636,7 @@ impl BagReader {
         }
         let files = names
             .into_iter()
-            .map(|name| open_file(&path.join(&name), name))
+            .map(|name| open_file(&crate::metadata::inside_bag(&path, &name)?, name))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
             path,

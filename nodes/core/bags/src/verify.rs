@@ -725,7 +725,18 @@ pub fn verify(path: impl AsRef<Path>) -> Result<VerifyReport, BagError> {
     let mut reports = Vec::new();
     let mut topic_totals: BTreeMap<String, (String, u64)> = BTreeMap::new();
     for name in &names {
-        let file_path = path.join(name);
+        let file_path = match crate::metadata::inside_bag(&path, name) {
+            Ok(p) => p,
+            Err(e) => {
+                problems.push(Problem {
+                    file: Some(name.clone()),
+                    offset: None,
+                    kind: ProblemKind::Metadata,
+                    message: e.to_string(),
+                });
+                continue;
+            }
+        };
         if !file_path.is_file() {
             problems.push(Problem {
                 file: Some(name.clone()),
@@ -963,7 +974,8 @@ pub fn recover(dir: impl AsRef<Path>) -> Result<RecoverReport, BagError> {
     let mut report_files = Vec::new();
     let mut summaries: Vec<FileSummary> = Vec::new();
     for name in &names {
-        let path = dir.join(name);
+        // Never rewrite or rename a file outside the bag directory.
+        let path = crate::metadata::inside_bag(&dir, name)?;
         if !path.is_file() {
             report_files.push(RecoveredFile {
                 path: name.clone(),

@@ -508,3 +508,56 @@ fn a_full_disk_is_reported() {
     assert!(stdout.contains("record: DiskFull"), "{stdout}");
     assert!(stdout.contains("after: WriterFailed"), "{stdout}");
 }
+
+/// A bag in `tmp/bag` whose metadata.yaml lists `listed` instead of its own file, and a
+/// victim file `tmp/victim/x.mcap` (a valid MCAP file) outside it; returns (bag, victim).
+fn bag_listing(tmp: &TempDir, listed: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = tmp.join("bag");
+    let options = WriterOptions {
+        file_stem: Some("bag".into()),
+        ..WriterOptions::default()
+    };
+    sample::write_sample_bag(&dir, options, 2).expect("write");
+    let victim = tmp.join("victim/x.mcap");
+    fs::create_dir_all(victim.parent().expect("parent")).expect("mkdir");
+    // Truncated, so that recovery would want to rewrite it.
+    let bytes = valid_bag_bytes();
+    fs::write(&victim, &bytes[..bytes.len() / 2]).expect("victim");
+    let meta = dir.join("metadata.yaml");
+    let text = fs::read_to_string(&meta).expect("metadata");
+    let listed = listed.replace("VICTIM", victim.to_str().expect("utf-8"));
+    let text = text.replace("- \"bag_0.mcap\"", &format!("- \"{listed}\""));
+    fs::write(&meta, text).expect("rewrite");
+    assert!(fs::read_to_string(&meta).expect("metadata").contains(&listed));
+    (dir, victim)
+}
+
+#[test]
+fn a_bag_never_reads_or_rewrites_a_file_outside_its_directory() {
+    for (case, listed) in [
+        ("dotdot", "../victim/x.mcap"),
+        ("absolute", "VICTIM"),
+        ("symlink", "link.mcap"),
+    ] {
+        let tmp = TempDir::new(&format!("outside-{case}"));
+        let (dir, victim) = bag_listing(&tmp, listed);
+        if case == "symlink" {
+            std::os::unix::fs::symlink(&victim, dir.join("link.mcap")).expect("symlink");
+        }
+        let before = fs::read(&victim).expect("victim");
+        let err = BagReader::open(&dir).expect_err(case);
+        let msg = err.to_string();
+        assert!(
+            msg.contains("leaves the bag directory")
+                || msg.contains("absolute path")
+                || msg.contains("not inside the bag directory"),
+            "{case}: {msg}"
+        );
+        let report = verify(&dir).expect("verify");
+        assert!(!report.is_ok(), "{case}: {report}");
+        let _ = recover(&dir);
+        assert_eq!(fs::read(&victim).expect("victim"), before, "{case}: victim changed");
+        let damaged = tmp.join("victim/x.mcap.damaged");
+        assert!(!damaged.exists(), "{case}: recovery renamed a file outside the bag");
+    }
+}
