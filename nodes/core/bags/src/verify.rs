@@ -177,11 +177,37 @@ pub(crate) struct FileScan {
     pub chunks: u64,
     /// Offset after the last intact record of the data section.
     pub good_until: u64,
+    /// Bytes of damaged records inside the data section that were skipped (bad chunks, bad
+    /// records), not counting a cut-off end.
+    pub skipped_bytes: u64,
+    /// Messages the file's intact summary section says it holds, when it has one.
+    pub expected_messages: Option<u64>,
+}
+
+impl FileScan {
+    /// Bytes of the data section that are lost: the damaged records skipped, and for a file
+    /// that never got its summary, everything after its last intact record.
+    pub fn bytes_lost(&self) -> u64 {
+        let tail = if self.finished {
+            0
+        } else {
+            self.size.saturating_sub(self.good_until)
+        };
+        self.skipped_bytes + tail
+    }
+}
+
+/// Schema and channel definitions from a file's intact summary section: they stand in for the
+/// definitions a damaged chunk took with it, so the messages of later intact chunks survive.
+struct SummaryDefinitions {
+    schemas: HashMap<u16, records::Schema>,
+    channels: HashMap<u16, records::Channel>,
 }
 
 struct Scanner<'v> {
     rel: String,
     scan: FileScan,
+    summary: Option<SummaryDefinitions>,
     visit: &'v mut dyn FnMut(Item<'_>),
 }
 
@@ -263,6 +289,9 @@ impl Scanner<'_> {
 
     fn message(&mut self, offset: u64, header: records::MessageHeader, data: &[u8]) {
         if !self.scan.channels.contains_key(&header.channel_id) {
+            self.define_from_summary(header.channel_id);
+        }
+        if !self.scan.channels.contains_key(&header.channel_id) {
             self.problem(
                 ProblemKind::BadRecord,
                 Some(offset),
@@ -284,6 +313,50 @@ impl Scanner<'_> {
     }
 }
 
+impl Scanner<'_> {
+    /// Defines channel `id` (and its schema) from the summary section, when the data section
+    /// lost its definition.
+    fn define_from_summary(&mut self, id: u16) {
+        let Some(defs) = &self.summary else { return };
+        let Some(channel) = defs.channels.get(&id).cloned() else {
+            return;
+        };
+        let schema = defs.schemas.get(&channel.schema_id).cloned();
+        if let Some(schema) = schema
+            && !self.scan.schemas.contains_key(&schema.id)
+        {
+            (self.visit)(Item::Schema(&schema));
+            self.scan.schemas.insert(schema.id, schema);
+        }
+        if self.scan.schemas.contains_key(&channel.schema_id) {
+            (self.visit)(Item::Channel(&channel));
+            self.scan.channels.insert(channel.id, channel);
+        }
+    }
+}
+
+/// The intact summary section of a finished file (footer and end magic in place), if any.
+fn summary_of(path: &Path) -> Option<crate::reader::SummarySection> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    // Footer record (opcode, length 20, body 20 bytes) and the end magic.
+    const TAIL: u64 = 1 + 8 + 20 + 8;
+    let mut file = File::open(path).ok()?;
+    let size = file.metadata().ok()?.len();
+    if size < 8 + TAIL {
+        return None;
+    }
+    file.seek(SeekFrom::Start(size - TAIL)).ok()?;
+    let mut tail = [0u8; TAIL as usize];
+    file.read_exact(&mut tail).ok()?;
+    if tail[29..] != MAGIC[..] || tail[0] != op::FOOTER || tail[1..9] != 20u64.to_le_bytes() {
+        return None;
+    }
+    let footer = records::footer(&tail[9..29]).ok()?;
+    read_summary(path, &mut file, 8, size - TAIL, &footer)
+        .ok()
+        .flatten()
+}
+
 /// Walks a file, reporting problems and handing every intact schema, channel and message to
 /// `visit` in file order.
 pub(crate) fn scan_file(path: &Path, rel: &str, visit: &mut dyn FnMut(Item<'_>)) -> FileScan {
@@ -301,9 +374,19 @@ pub(crate) fn scan_file(path: &Path, rel: &str, visit: &mut dyn FnMut(Item<'_>))
             bounds: None,
             chunks: 0,
             good_until: 0,
+            skipped_bytes: 0,
+            expected_messages: None,
         },
+        summary: None,
         visit,
     };
+    if let Some(summary) = summary_of(path) {
+        s.scan.expected_messages = summary.stats.as_ref().map(|st| st.message_count);
+        s.summary = Some(SummaryDefinitions {
+            schemas: summary.schemas,
+            channels: summary.channels.into_iter().map(|c| (c.id, c)).collect(),
+        });
+    }
     if let Err(e) = walk(path, &mut s) {
         s.problem(ProblemKind::Io, None, e.to_string());
     }
@@ -457,6 +540,7 @@ fn walk(path: &Path, s: &mut Scanner<'_>) -> std::io::Result<()> {
             }
             continue;
         }
+        let record_len = records.position() - offset;
         let corrupt = |reason: String| (ProblemKind::BadRecord, Some(offset), reason);
         match opcode {
             op::SCHEMA => match records::schema(body) {
@@ -464,6 +548,7 @@ fn walk(path: &Path, s: &mut Scanner<'_>) -> std::io::Result<()> {
                 Err(r) => {
                     let (k, o, m) = corrupt(r);
                     s.problem(k, o, m);
+                    s.scan.skipped_bytes += record_len;
                 }
             },
             op::CHANNEL => match records::channel(body) {
@@ -471,6 +556,7 @@ fn walk(path: &Path, s: &mut Scanner<'_>) -> std::io::Result<()> {
                 Err(r) => {
                     let (k, o, m) = corrupt(r);
                     s.problem(k, o, m);
+                    s.scan.skipped_bytes += record_len;
                 }
             },
             op::MESSAGE => match records::message(body) {
@@ -481,6 +567,7 @@ fn walk(path: &Path, s: &mut Scanner<'_>) -> std::io::Result<()> {
                 Err(r) => {
                     let (k, o, m) = corrupt(r);
                     s.problem(k, o, m);
+                    s.scan.skipped_bytes += record_len;
                 }
             },
             op::CHUNK => {
@@ -497,11 +584,14 @@ fn walk(path: &Path, s: &mut Scanner<'_>) -> std::io::Result<()> {
                             }
                         }
                     }
-                    Err(reason) => s.problem(
-                        ProblemKind::BadChunk,
-                        Some(offset),
-                        format!("chunk skipped: {reason}"),
-                    ),
+                    Err(reason) => {
+                        s.problem(
+                            ProblemKind::BadChunk,
+                            Some(offset),
+                            format!("chunk skipped: {reason}"),
+                        );
+                        s.scan.skipped_bytes += record_len;
+                    }
                 }
             }
             op::DATA_END => {
@@ -869,8 +959,11 @@ pub enum FileAction {
     Rewritten {
         /// The original's new name, in the bag directory.
         damaged_copy: String,
-        /// Bytes of the original after its last intact record (lost).
+        /// Bytes of the original's data section that were lost: damaged records skipped,
+        /// and an unfinished file's end after its last intact record.
         bytes_dropped: u64,
+        /// Messages lost, when the original's intact summary says how many it held.
+        messages_lost: Option<u64>,
         /// Why it needed rewriting (its first problem).
         reason: String,
     },
@@ -920,11 +1013,14 @@ impl fmt::Display for RecoverReport {
                 FileAction::Rewritten {
                     damaged_copy,
                     bytes_dropped,
+                    messages_lost,
                     reason,
                 } => writeln!(
                     f,
-                    "{}: rewritten with {} messages ({bytes_dropped} bytes lost: {reason}); original kept as {damaged_copy}",
-                    file.path, file.messages
+                    "{}: rewritten with {} messages ({}{bytes_dropped} bytes lost: {reason}); original kept as {damaged_copy}",
+                    file.path,
+                    file.messages,
+                    messages_lost.map_or_else(String::new, |n| format!("{n} messages and ")),
                 )?,
                 FileAction::Skipped { reason } => writeln!(f, "{}: skipped: {reason}", file.path)?,
                 FileAction::Missing => {
@@ -1017,7 +1113,10 @@ pub fn recover(dir: impl AsRef<Path>) -> Result<RecoverReport, BagError> {
             path: name.clone(),
             action: FileAction::Rewritten {
                 damaged_copy,
-                bytes_dropped: first.size - first.good_until,
+                bytes_dropped: first.bytes_lost(),
+                messages_lost: first
+                    .expected_messages
+                    .map(|n| n.saturating_sub(salvaged.message_count)),
                 reason,
             },
             messages: salvaged.message_count,

@@ -528,7 +528,11 @@ fn bag_listing(tmp: &TempDir, listed: &str) -> (std::path::PathBuf, std::path::P
     let listed = listed.replace("VICTIM", victim.to_str().expect("utf-8"));
     let text = text.replace("- \"bag_0.mcap\"", &format!("- \"{listed}\""));
     fs::write(&meta, text).expect("rewrite");
-    assert!(fs::read_to_string(&meta).expect("metadata").contains(&listed));
+    assert!(
+        fs::read_to_string(&meta)
+            .expect("metadata")
+            .contains(&listed)
+    );
     (dir, victim)
 }
 
@@ -556,8 +560,80 @@ fn a_bag_never_reads_or_rewrites_a_file_outside_its_directory() {
         let report = verify(&dir).expect("verify");
         assert!(!report.is_ok(), "{case}: {report}");
         let _ = recover(&dir);
-        assert_eq!(fs::read(&victim).expect("victim"), before, "{case}: victim changed");
+        assert_eq!(
+            fs::read(&victim).expect("victim"),
+            before,
+            "{case}: victim changed"
+        );
         let damaged = tmp.join("victim/x.mcap.damaged");
-        assert!(!damaged.exists(), "{case}: recovery renamed a file outside the bag");
+        assert!(
+            !damaged.exists(),
+            "{case}: recovery renamed a file outside the bag"
+        );
     }
+}
+
+/// Garbage in the first chunk, where the writer put every channel definition: the intact
+/// summary section still defines the channels, so every later chunk is salvaged, and the
+/// report says exactly what was lost.
+#[test]
+fn a_damaged_first_chunk_loses_only_its_own_messages() {
+    let tmp = TempDir::new("firstchunk");
+    let dir = tmp.join("bag");
+    let options = WriterOptions {
+        chunk_size: 1 << 10,
+        compression: Compression::None,
+        ..WriterOptions::default()
+    };
+    let (_, written) = sample::write_sample_bag(&dir, options, 6).expect("write");
+    let file = dir.join("bag_0.mcap");
+    let mut bytes = fs::read(&file).expect("read");
+    let chunks = BagReader::open(&dir)
+        .expect("open")
+        .info()
+        .expect("info")
+        .files[0]
+        .chunk_count;
+    assert!(chunks >= 3, "{chunks} chunks");
+    let needle = b"env-0-";
+    let at = bytes
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .expect("found");
+    bytes[at] = b'E';
+    fs::write(&file, &bytes).expect("write");
+    let recovered = recover(&dir).expect("recover");
+    let got = read_all(&dir);
+    let FileAction::Rewritten {
+        bytes_dropped,
+        messages_lost,
+        ..
+    } = &recovered.files[0].action
+    else {
+        panic!("not rewritten: {recovered}")
+    };
+    let lost = messages_lost.expect("the summary says how many there were");
+    assert!(
+        lost > 0 && (lost as usize) < written.len() / 2,
+        "{recovered}"
+    );
+    assert_eq!(got.len() + lost as usize, written.len(), "{recovered}");
+    // Only the damaged chunk's bytes are lost (not the summary, not the later chunks).
+    assert!(
+        *bytes_dropped > 0 && *bytes_dropped < (bytes.len() / 2) as u64,
+        "{recovered}"
+    );
+    // The last message written is there, byte for byte.
+    let last = written.last().expect("messages");
+    assert!(
+        got.iter()
+            .any(|m| m.data == last.cdr && m.log_time == last.log_time)
+    );
+    assert!(verify(&dir).expect("verify").is_ok());
+    assert!(
+        recovered
+            .to_string()
+            .contains(&format!("{lost} messages and")),
+        "{recovered}"
+    );
 }
