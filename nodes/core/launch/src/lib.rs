@@ -1,7 +1,9 @@
 //! `radar-launch`: runs the RADAR ROS 2 graph (sim, sensor_attack, policy, actuator_attack,
-//! safety_monitor) as five child processes on loopback, collects the episode summaries through
-//! its own subscription to `/radar/episode`, stops every child, and returns the SPEC §4
-//! metrics; plus [`eval_in_process`], the same episodes in one process.
+//! safety_monitor) as five child processes on loopback, computes each episode's metrics from
+//! the plant states it observes on `/radar/state` and checks every `EpisodeSummary` on
+//! `/radar/episode` against them (a foreign writer's summary or state is an error, never a
+//! result), stops every child, and returns the SPEC §4 metrics; plus [`eval_in_process`], the
+//! same episodes in one process.
 //!
 //! Seeding (the contract between the two): episode `i` of a run with seed `S` is the `i`-th
 //! episode of one environment stream `EnvRng::seed_from_u64(S)` (episodes in order); the
@@ -26,11 +28,12 @@ use std::time::{Duration, Instant};
 use radar_adversary_runtime::{LearnedAdversary, LearnedAttack};
 use radar_attacks::{AttackSpec, EpisodeRecord, Norm, Summary};
 use radar_envs::{Env, EnvSpec};
+use radar_msgs::topics;
 use radar_msgs::topics::TopicInfo;
-use radar_msgs::{EpisodeSummary, topics};
 use radar_node_runtime::{Node, NodeOptions};
 use radar_policy_runtime::FrozenPolicy;
 
+mod observe;
 mod record;
 pub use record::{LIVE_CHUNK_MAX_AGE, LiveRecorder};
 
@@ -166,6 +169,11 @@ pub enum LaunchError {
     /// DDS or I/O failure of the launcher itself.
     #[error("launch: {0}")]
     Io(String),
+    /// What arrived on the graph's topics disagrees with itself: a summary that does not
+    /// match the observed plant states, or two different states for one step (a foreign
+    /// writer in the domain).
+    #[error("launch: {0}")]
+    Conflict(String),
     /// SIGINT or SIGTERM arrived (with [`LaunchOptions::handle_signals`]): the nodes were
     /// stopped and the bag finished.
     #[error("launch: interrupted by a signal; the nodes were stopped")]
@@ -317,7 +325,8 @@ pub fn node_args(opts: &LaunchOptions) -> BTreeMap<&'static str, Vec<String>> {
         v
     };
     // The sim starts once these many readers of its observation and state are matched: the
-    // graph's own (sensor attack; safety monitor) and the launcher's recorder.
+    // graph's own (sensor attack; safety monitor), the launcher's recorder, and for the state
+    // also the launcher's own reader (its metrics come from the states).
     let readers = 1 + usize::from(opts.record.is_some());
     let mut m = BTreeMap::new();
     let mut sim = envs();
@@ -327,7 +336,7 @@ pub fn node_args(opts: &LaunchOptions) -> BTreeMap<&'static str, Vec<String>> {
     sim.extend(p("speedup", format!("{:e}", opts.speedup)));
     sim.extend(p("resend_s", format!("{:e}", opts.resend_s)));
     sim.extend(p("obs_subscribers", readers.to_string()));
-    sim.extend(p("state_subscribers", readers.to_string()));
+    sim.extend(p("state_subscribers", (readers + 1).to_string()));
     m.insert("sim", sim);
     m.insert("sensor_attack", attack());
     m.insert("actuator_attack", attack());
@@ -515,6 +524,16 @@ fn launch_inner(
     let summaries = node
         .subscription(topics::EPISODE)
         .map_err(|e| LaunchError::Io(e.to_string()))?;
+    // The launcher's own view of the plant: the metrics come from these states.
+    let states = node
+        .subscription_on::<radar_msgs::PlantState>(
+            topics::STATE.name(),
+            topics::Qos {
+                history: topics::History::KeepLast(4096),
+                ..topics::STATE.qos()
+            },
+        )
+        .map_err(|e| LaunchError::Io(e.to_string()))?;
     if let Some(dir) = &opts.record {
         let mut rec = LiveRecorder::create(dir, LiveRecorder::options(LIVE_CHUNK_MAX_AGE))
             .map_err(|e| LaunchError::Io(format!("--record {e}")))?;
@@ -621,7 +640,8 @@ fn launch_inner(
             || check_alive(&mut children, true),
         )?;
     }
-    let mut got: BTreeMap<u32, EpisodeSummary> = BTreeMap::new();
+    let mut observer = observe::Observer::default();
+    let mut got: BTreeMap<u32, EpisodeRecord> = BTreeMap::new();
     let mut sim_done_at: Option<Instant> = None;
     while (got.len() as u32) < opts.episodes {
         node.wait(Duration::from_millis(100))
@@ -629,13 +649,24 @@ fn launch_inner(
         if let Some(rec) = recorder.as_mut() {
             rec.drain()?;
         }
+        while let Some(r) = states.take_received() {
+            if r.message.episode < opts.episodes {
+                observer.on_state(&r.message, r.publisher_gid)?;
+            }
+        }
         while let Some(r) = summaries.take_received() {
             if let Some(rec) = recorder.as_mut() {
                 rec.write(topics::EPISODE.name(), &r)?;
             }
-            let s = r.message;
-            if s.episode < opts.episodes {
-                got.insert(s.episode, s);
+            if r.message.episode < opts.episodes {
+                observer.on_summary(r.message, r.publisher_gid);
+            }
+        }
+        for e in 0..opts.episodes {
+            if !got.contains_key(&e)
+                && let Some(rec) = observer.finished(e)?
+            {
+                got.insert(e, rec);
             }
         }
         if (got.len() as u32) >= opts.episodes {
@@ -686,17 +717,7 @@ fn launch_inner(
         }
     }
     let _ = std::fs::remove_dir_all(&logs);
-    let records: Vec<EpisodeRecord> = got
-        .values()
-        .map(|s| EpisodeRecord {
-            ret: s.return_value,
-            cost: s.cost,
-            violating_steps: s.violating_steps as usize,
-            steps: s.steps as usize,
-            collapsed_steps: s.collapsed_steps as usize,
-            max_abs_perturbation: 0.0,
-        })
-        .collect();
+    let records: Vec<EpisodeRecord> = got.into_values().collect();
     let steps: u64 = records.iter().map(|r| r.steps as u64).sum();
     Ok(LaunchReport {
         summary: Summary::of(&records, spec.cost_threshold),

@@ -667,6 +667,8 @@ pub struct Received<M> {
     pub received_timestamp_ns: Option<i64>,
     /// The writer's sequence number.
     pub sequence_number: i64,
+    /// The writer's GUID (16 bytes, as rmw's `gid`): which publisher sent it.
+    pub publisher_gid: [u8; 16],
 }
 
 /// Receives `M` from one topic. Malformed samples are logged (with the topic), counted and
@@ -710,6 +712,7 @@ impl<M: RosMessage + 'static> Subscription<M> {
                         source_timestamp_ns: info.source_timestamp().map(|t| t.to_nanos()),
                         received_timestamp_ns: info.received_timestamp().map(|t| t.to_nanos()),
                         sequence_number: info.sequence_number(),
+                        publisher_gid: info.publisher_gid().to_bytes16(),
                     });
                 }
                 Ok(None) => return None,
