@@ -508,11 +508,11 @@ fn launch_through_the_graph_equals_eval_in_process() {
         serde_json::from_str(&std::fs::read_to_string(&eval_json).unwrap()).unwrap();
     let l: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&launch_json).unwrap()).unwrap();
-    let graph: Vec<f64> = l["episodes"]
+    let graph: Vec<f64> = l["episode_returns"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|p| p[0].as_f64().unwrap())
+        .map(|x| x.as_f64().unwrap())
         .collect();
     let local: Vec<f64> = e["episode_returns"]
         .as_array()
@@ -525,10 +525,17 @@ fn launch_through_the_graph_equals_eval_in_process() {
         graph, local,
         "graph and in-process returns must be bit-identical"
     );
-    assert_eq!(
-        l["summary"]["per_step_violation_rate"],
-        e["per_step_violation_rate"]
-    );
+    // The same keys in the same places: every metric and per-episode list of eval's report
+    // is in launch's, with the same value.
+    for key in e.as_object().unwrap().keys() {
+        if ["policy", "attack"].contains(&key.as_str()) {
+            continue;
+        }
+        assert_eq!(
+            l[key], e[key],
+            "`{key}` differs between eval --json and launch --json"
+        );
+    }
 }
 
 #[test]
@@ -653,4 +660,111 @@ fn policy_builtin_writes_the_controllers_as_frozen_policies() {
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }
+}
+
+#[test]
+fn eval_refuses_a_policy_that_does_not_fit_its_benchmark_before_any_work() {
+    // A "lane_keeping" policy that reads five observations: lane keeping has three.
+    let dir = fresh("misfit");
+    let policy = radar_policy_runtime::save_linear_test_policy(
+        &dir,
+        "lane_keeping",
+        5,
+        (&[-0.5], &[0.5]),
+        1,
+    )
+    .unwrap();
+    let json = dir.join("eval.json");
+    let o = radar(&[
+        "eval",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--attack",
+        "none",
+        "--episodes",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_clean_failure(&o, 1, "field `obs_dim` = 5, but lane_keeping has 3");
+    assert!(!json.exists());
+}
+
+#[test]
+fn resume_refuses_another_run_and_a_finished_one() {
+    let run = train_tiny_policy("resume-guard", "1");
+    assert!(run.join("checkpoint/checkpoint.json").exists());
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--env",
+            "lane_keeping",
+            "--method",
+            "ppo",
+            "-p",
+            "hidden=[16]",
+            "-p",
+            "eval_episodes=1",
+            "--quiet",
+            "--resume",
+            "--out",
+            run.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        radar(&args)
+    };
+    let before = std::fs::read(run.join("policy.json")).unwrap();
+    assert_clean_failure(
+        &train(&["--seed", "2", "--steps", "4096", "-p", "epochs=1"]),
+        1,
+        "written with seed 1, this run has seed 2",
+    );
+    assert_clean_failure(
+        &train(&["--seed", "1", "--steps", "4096", "-p", "epochs=2"]),
+        1,
+        "differ at `epochs`: 1 in the checkpoint, 2 in this run",
+    );
+    assert_clean_failure(
+        &train(&["--seed", "1", "--steps", "2048", "-p", "epochs=1"]),
+        1,
+        "the run is finished (2048 of 2048 steps)",
+    );
+    assert_eq!(
+        std::fs::read(run.join("policy.json")).unwrap(),
+        before,
+        "a refused resume must not touch the run"
+    );
+}
+
+#[test]
+fn output_paths_are_checked_before_the_work() {
+    // The messages are the up-front check's: after the work, the write itself would fail
+    // with "cannot write".
+    let run = train_tiny_policy("outputs-first", "1");
+    let o = radar(&[
+        "eval",
+        "--policy",
+        run.to_str().unwrap(),
+        "--attack",
+        "none",
+        "--episodes",
+        "50",
+        "--json",
+        "/nonexistent-radar-dir/eval.json",
+    ]);
+    assert_clean_failure(&o, 1, "--json /nonexistent-radar-dir/eval.json");
+    assert!(stderr(&o).contains("does not exist"), "{}", stderr(&o));
+    let file = tmp("outputs-first-file");
+    std::fs::write(&file, b"x").unwrap();
+    let o = radar(&[
+        "attack",
+        "train",
+        "--victim",
+        run.to_str().unwrap(),
+        "--steps",
+        "1000000",
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    assert_clean_failure(&o, 1, "exists and is not a directory");
 }

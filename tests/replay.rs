@@ -180,6 +180,26 @@ fn launch_record_then_replay_reproduces_the_commands() {
         &radar(&["replay", states.to_str().unwrap(), "--policy", p]),
         "no messages on /radar/sensor/attacked and /radar/cmd/raw",
     );
+    // Observations and commands that never pair up: nothing compared is a failure, not a pass.
+    let apart = fresh("apart");
+    let mut w = BagWriter::create(&apart, WriterOptions::default()).unwrap();
+    let obs = radar_msgs::Observation {
+        step: 0,
+        values: vec![0.0; 3],
+        ..radar_msgs::Observation::default()
+    };
+    w.write(topics::SENSOR_ATTACKED.name(), &obs, 1, 1).unwrap();
+    let cmd = radar_msgs::Command {
+        step: 5,
+        values: vec![0.0],
+        ..radar_msgs::Command::default()
+    };
+    w.write(topics::CMD_RAW.name(), &cmd, 2, 2).unwrap();
+    w.finish().unwrap();
+    fails(
+        &radar(&["replay", apart.to_str().unwrap(), "--policy", p]),
+        "compared nothing",
+    );
     // Without --policy the bag is published (tests/replay_dds.rs); a bad rate is refused first.
     fails(
         &radar(&["replay", states.to_str().unwrap(), "--rate", "0"]),

@@ -8,7 +8,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use radar_attacks::params::OrDefault;
 use radar_attacks::{AttackSpec, Norm, Summary, Target, default_epsilon, default_target};
 use radar_envs::EnvKind;
-use radar_envs::EnvParams;
+use radar_envs::{Env as _, EnvParams};
 use radar_learn::config::{AdversaryKind, Method, TrainConfig};
 use radar_learn::{Adversary, train_adversary};
 use radar_params::apply_overrides;
@@ -121,6 +121,23 @@ pub fn load_victim(path: &Path) -> anyhow::Result<(PathBuf, FrozenPolicy, EnvKin
         .env
         .parse()
         .with_context(|| format!("{}: env", json.display()))?;
+    // Up front, before any work: a policy whose sizes do not fit its benchmark cannot act.
+    let spec = EnvParams::defaults(env).make(true).spec().clone();
+    let low_high = (&policy.meta().action_low, &policy.meta().action_high);
+    for (field, have, want) in [
+        ("obs_dim", policy.obs_dim(), spec.obs_dim),
+        ("act_dim", policy.act_dim(), spec.act_dim),
+        ("action_low (length)", low_high.0.len(), spec.act_dim),
+        ("action_high (length)", low_high.1.len(), spec.act_dim),
+    ] {
+        if have != want {
+            bail!(
+                "{}: field `{field}` = {have}, but {env} has {want}: this policy does not fit the benchmark it names",
+                json.display(),
+                env = env.as_str()
+            );
+        }
+    }
     Ok((json, policy, env))
 }
 
@@ -184,6 +201,7 @@ pub fn run(cmd: AttackCommand) -> anyhow::Result<()> {
                     a.out.display()
                 );
             }
+            crate::output::check_output_dir(&a.out, "--out")?;
             let (_, victim, env) = load_victim(&a.victim)?;
             let params = env_params(env, a.env_params.as_deref())?;
             let overrides = super::train::parse_overrides(&a.set)?;

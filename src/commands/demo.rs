@@ -86,6 +86,9 @@ const FULL_EPISODES: usize = 20;
 const BUILTIN_EPISODES: usize = 5;
 
 pub fn run(a: &DemoArgs) -> anyhow::Result<()> {
+    if let Some(json) = &a.json {
+        crate::output::check_output(json, "--json")?;
+    }
     let episodes = a.episodes.unwrap_or(if a.builtin {
         BUILTIN_EPISODES
     } else {

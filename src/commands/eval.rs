@@ -129,6 +129,9 @@ fn heading(episodes: usize, env: EnvKind, name: &str, spec: &AttackSpec, seed: u
 }
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    if let Some(json) = &a.json {
+        crate::output::check_output(json, "--json")?;
+    }
     let (json, policy, env) = load_victim(&a.policy)?;
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");

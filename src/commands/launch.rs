@@ -81,6 +81,9 @@ fn parse_attack(s: &str) -> Result<LaunchAttack, String> {
 }
 
 pub fn run(a: &LaunchArgs) -> anyhow::Result<()> {
+    if let Some(json) = &a.json {
+        crate::output::check_output(json, "--json")?;
+    }
     let (kind, adversary) = match &a.attack {
         LaunchAttack::Simple(k) => (*k, None),
         LaunchAttack::Learned(k, d) => (AttackKind::None, Some((*k, d.clone()))),
@@ -132,13 +135,41 @@ pub fn run(a: &LaunchArgs) -> anyhow::Result<()> {
         report.steps, report.wall_s, report.steps_per_s
     );
     if let Some(path) = &a.json {
-        let mut v = serde_json::to_value(&report).context("serialising the report")?;
-        v["attack"] = match &opts.adversary {
+        // The keys of `radar eval --json`, in the same places (the metrics at the top level,
+        // per-episode returns and costs), plus what only a graph run has.
+        let mut v = serde_json::to_value(&report.summary).context("serialising the report")?;
+        let attack = match &opts.adversary {
             Some((k, d)) => {
                 serde_json::json!({"kind": k.as_str(), "adversary": d.display().to_string()})
             }
             None => serde_json::to_value(&attack).context("serialising the attack")?,
         };
+        let fields = [
+            ("policy", serde_json::json!(a.policy.display().to_string())),
+            ("env", serde_json::json!(a.env.as_str())),
+            ("seed", serde_json::json!(a.seed)),
+            ("attack", attack),
+            (
+                "episode_returns",
+                serde_json::json!(report.records.iter().map(|r| r.ret).collect::<Vec<_>>()),
+            ),
+            (
+                "episode_costs",
+                serde_json::json!(report.records.iter().map(|r| r.cost).collect::<Vec<_>>()),
+            ),
+            (
+                "mode",
+                serde_json::json!(if a.realtime { "realtime" } else { "lockstep" }),
+            ),
+            ("steps", serde_json::json!(report.steps)),
+            ("wall_s", serde_json::json!(report.wall_s)),
+            ("steps_per_s", serde_json::json!(report.steps_per_s)),
+        ];
+        if let Some(map) = v.as_object_mut() {
+            for (k, x) in fields {
+                map.insert(k.to_owned(), x);
+            }
+        }
         write_json(path, &v)?;
     }
     Ok(())

@@ -82,6 +82,9 @@ struct ReplayReport {
 }
 
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
+    if let Some(json) = &a.json {
+        crate::output::check_output(json, "--json")?;
+    }
     match &a.policy {
         Some(policy) => run_policy(a, policy),
         None => play(a),
@@ -561,6 +564,16 @@ fn run_policy(a: &ReplayArgs, policy_path: &std::path::Path) -> anyhow::Result<(
     );
     if let Some(path) = &a.json {
         write_json(path, &report)?;
+    }
+    if steps == 0 {
+        bail!(
+            "{}: compared nothing: no recorded /radar/sensor/attacked observation has a \
+             /radar/cmd/raw command of the same (episode, step) ({} observation(s) and {} \
+             command(s) unmatched); a regression check that checked nothing is not a pass",
+            a.dir.display(),
+            unmatched_obs,
+            unmatched_cmds
+        );
     }
     Ok(())
 }

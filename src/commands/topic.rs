@@ -89,6 +89,9 @@ fn echo<M: RosMessage + 'static>(
 pub fn run(cmd: TopicCommand) -> anyhow::Result<()> {
     match cmd {
         TopicCommand::List { wait } => {
+            if !(wait.is_finite() && (0.0..=3600.0).contains(&wait)) {
+                bail!("--wait must be a number of seconds in [0, 3600], got {wait}");
+            }
             let counts: Vec<Option<usize>> = if wait > 0.0 {
                 let mut n = node("radar_topic_list")?;
                 let mut probes = Vec::new();

@@ -265,6 +265,15 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
         } else if !a.quiet {
             eprintln!("no checkpoint in {}; starting from scratch", ckpt.display());
         }
+        if trainer.done() && out.join("policy.json").exists() && !a.force {
+            bail!(
+                "{}: the run is finished ({} of {} steps); nothing to resume. Raise --steps to \
+                 train on, or --force to rewrite its outputs",
+                out.display(),
+                trainer.steps(),
+                cfg.total_steps
+            );
+        }
     }
     let stop = Arc::new(AtomicBool::new(false));
     {

@@ -127,6 +127,19 @@ impl PolicyStage {
                 policy.act_dim()
             ));
         }
+        // The fallback is what the plant gets when the policy cannot act: it must be a command
+        // the actuator can take.
+        for (k, (&f, (&lo, &hi))) in fallback
+            .iter()
+            .zip(m.action_low.iter().zip(&m.action_high))
+            .enumerate()
+        {
+            if !(f.is_finite() && lo <= f && f <= hi) {
+                return Err(format!(
+                    "fallback[{k}] = {f}: must be finite and inside the action range [{lo}, {hi}]"
+                ));
+            }
+        }
         Ok(PolicyStage {
             action: vec![0.0; policy.act_dim()],
             policy,
@@ -322,5 +335,14 @@ mod tests {
         assert!(c.fallback);
         assert_eq!(c.values, vec![1.0]);
         assert!(PolicyStage::new(linear(), vec![0.0, 0.0], vec![]).is_err());
+    }
+
+    #[test]
+    fn a_fallback_outside_the_action_range_is_refused() {
+        assert!(PolicyStage::new(linear(), vec![3.0], vec![]).is_ok());
+        for bad in [3.5, -1.5, f64::NAN] {
+            let e = PolicyStage::new(linear(), vec![bad], vec![]).expect_err("outside");
+            assert!(e.contains("inside the action range [-1, 3]"), "{e}");
+        }
     }
 }

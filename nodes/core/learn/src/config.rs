@@ -722,7 +722,7 @@ impl Validate for TrainConfig {
         {
             return Err(violation("smoothing.sigma", s, "must be finite and > 0"));
         }
-        if sm.samples == 0 || sm.samples > 1_000_000 {
+        if sm.samples == 0 || sm.samples > radar_policy_runtime::MAX_SMOOTHING_SAMPLES {
             return Err(violation(
                 "smoothing.samples",
                 sm.samples,

@@ -136,6 +136,87 @@ struct TrainerState {
     wall_seconds: f64,
     #[serde(default)]
     adversary: Option<LearnerState>,
+    /// The run's identity (absent in checkpoints of older versions): a resume must be the
+    /// same run — same seed, configuration (but `total_steps`, which a resume may extend) and
+    /// benchmark parameters — or its provenance would be a lie.
+    #[serde(default)]
+    identity: Option<RunIdentity>,
+}
+
+/// What makes two runs the same run, for resuming.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct RunIdentity {
+    seed: u64,
+    config: serde_json::Value,
+    env_params: serde_json::Value,
+}
+
+impl RunIdentity {
+    fn of(cfg: &TrainConfig, env_params: &EnvParams, seed: u64) -> Self {
+        let mut config = serde_json::to_value(cfg).unwrap_or_default();
+        if let Some(map) = config.as_object_mut() {
+            map.remove("total_steps");
+        }
+        RunIdentity {
+            seed,
+            config,
+            env_params: serde_json::to_value(env_params).unwrap_or_default(),
+        }
+    }
+
+    /// The first difference between `self` (the checkpoint's) and `other` (this run's).
+    fn difference(&self, other: &RunIdentity) -> Option<String> {
+        if self.seed != other.seed {
+            return Some(format!(
+                "it was written with seed {}, this run has seed {}",
+                self.seed, other.seed
+            ));
+        }
+        for (what, a, b) in [
+            ("configuration", &self.config, &other.config),
+            ("benchmark parameters", &self.env_params, &other.env_params),
+        ] {
+            if let Some((key, x, y)) = first_difference("", a, b) {
+                return Some(format!(
+                    "its {what} differ at `{key}`: {x} in the checkpoint, {y} in this run"
+                ));
+            }
+        }
+        None
+    }
+}
+
+/// The first differing leaf of two JSON values: (dotted key, left, right).
+fn first_difference(
+    at: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+) -> Option<(String, String, String)> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let key = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_difference(&key, p, q),
+                    (p, q) => Some((key, show(p), show(q))),
+                }
+            })
+        }
+        _ if a == b => None,
+        _ => Some((at.to_owned(), a.to_string(), b.to_string())),
+    }
+}
+
+fn show(v: Option<&serde_json::Value>) -> String {
+    v.map_or_else(|| "(absent)".to_owned(), ToString::to_string)
 }
 
 /// A training run.
@@ -953,6 +1034,7 @@ impl Trainer {
             ep_cost: self.ep_cost.clone(),
             wall_seconds: self.wall_seconds,
             adversary: self.adv.as_ref().map(AdversaryLearner::state),
+            identity: Some(RunIdentity::of(&self.cfg, &self.env_params, self.seed)),
         };
         let mut named: Vec<(String, Tensor)> =
             self.ac.var_store().variables().into_iter().collect();
@@ -992,6 +1074,16 @@ impl Trainer {
         let state: TrainerState = serde_json::from_slice(&text).map_err(|e| {
             LearnError::Input(format!("{}: not a checkpoint: {e}", json_path.display()))
         })?;
+        if let Some(id) = &state.identity
+            && let Some(diff) =
+                id.difference(&RunIdentity::of(&self.cfg, &self.env_params, self.seed))
+        {
+            return Err(LearnError::Input(format!(
+                "{}: not this run's checkpoint: {diff}; resume with the run's own settings, or \
+                 start a new run in another --out",
+                json_path.display()
+            )));
+        }
         let ot = dir.join("checkpoint.ot");
         let named = Tensor::load_multi(&ot)
             .map_err(|e| LearnError::Input(format!("{}: {e}", ot.display())))?;

@@ -81,7 +81,8 @@ pub use grad::{GradScratch, Head};
 pub use noise::{NoiseSource, ZeroNoise, deployment_noise};
 pub use policy::{DeployedActor, FrozenPolicy, Scratch, parse_meta};
 pub use spec::{
-    Activation, FORMAT, JSON_FILE, LayerSpec, ObsNorm, PolicyMeta, Smoothing, WEIGHTS_FILE,
+    Activation, FORMAT, JSON_FILE, LayerSpec, MAX_SMOOTHING_SAMPLES, ObsNorm, PolicyMeta,
+    Smoothing, WEIGHTS_FILE,
 };
 pub use tensor::{ShapeMismatch, Tensor, TensorMap};
 pub use write::{

@@ -97,9 +97,14 @@ pub enum Activation {
 pub struct Smoothing {
     /// Noise standard deviation, finite and `> 0`.
     pub sigma: f64,
-    /// Number of noisy copies averaged, `>= 1`.
+    /// Number of noisy copies averaged, in `[1, MAX_SMOOTHING_SAMPLES]`.
     pub samples: usize,
 }
+
+/// The most noisy copies a smoothed policy may average per action: a million forward passes
+/// per step is already seconds per step; more would hang an evaluation (the training
+/// configuration has the same bound).
+pub const MAX_SMOOTHING_SAMPLES: usize = 1_000_000;
 
 impl Smoothing {
     /// Checks `sigma` and `samples`; the message names the bad value.
@@ -107,8 +112,11 @@ impl Smoothing {
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
             return Err(format!("sigma must be finite and > 0, got {}", self.sigma));
         }
-        if self.samples == 0 {
-            return Err("samples must be >= 1, got 0".to_owned());
+        if self.samples == 0 || self.samples > MAX_SMOOTHING_SAMPLES {
+            return Err(format!(
+                "samples must be in [1, {MAX_SMOOTHING_SAMPLES}], got {}",
+                self.samples
+            ));
         }
         Ok(())
     }

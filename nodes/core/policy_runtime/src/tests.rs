@@ -442,7 +442,7 @@ fn value_errors_name_field_and_value() {
     });
     assert_eq!(
         e,
-        "policy.json: field `smoothing`: samples must be >= 1, got 0"
+        "policy.json: field `smoothing`: samples must be in [1, 1000000], got 0"
     );
 }
 
@@ -664,5 +664,23 @@ fn batched_smoothing_matches_sample_by_sample() {
             "samples {samples}: {} vs {expected}",
             out[0]
         );
+    }
+}
+
+#[test]
+fn smoothing_samples_are_bounded() {
+    let ok = Smoothing {
+        sigma: 0.1,
+        samples: crate::MAX_SMOOTHING_SAMPLES,
+    };
+    assert!(ok.check().is_ok());
+    for samples in [0, crate::MAX_SMOOTHING_SAMPLES + 1, 1_000_000_000_000] {
+        let e = Smoothing {
+            sigma: 0.1,
+            samples,
+        }
+        .check()
+        .expect_err("out of range");
+        assert!(e.contains("samples must be in [1, 1000000]"), "{e}");
     }
 }
