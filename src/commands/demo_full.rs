@@ -203,8 +203,6 @@ pub fn run(d: &FullDemo) -> anyhow::Result<PathBuf> {
         let nom = metrics(&d.out.join(m).join("nominal.json"))?;
         let bias = metrics(&d.out.join(m).join("bias.json"))?;
         let att = metrics(&d.out.join(m).join("attacked.json"))?;
-        // `radar launch --json` nests the SPEC §4 metrics under `summary`.
-        let att = att.get("summary").cloned().unwrap_or(att);
         let f = |v: &serde_json::Value, k: &str| -> anyhow::Result<f64> {
             v.get(k)
                 .and_then(serde_json::Value::as_f64)
