@@ -199,5 +199,5 @@ fn trained_policies_have_a_critic_and_bad_inputs_are_clean_errors() {
         "--episodes",
         "1",
     ]);
-    assert_clean_failure(&o, 1, "the benchmark is `voltage_control`");
+    assert_clean_failure(&o, 1, "field `obs_dim` = 3, but voltage_control has 18");
 }

@@ -254,7 +254,7 @@ pub fn run_train(a: &TrainArgs) -> anyhow::Result<()> {
     let mut trainer = Trainer::new(cfg.clone(), env_params.clone(), a.seed)?;
     if a.resume {
         if ckpt.join("checkpoint.json").exists() {
-            trainer.load_checkpoint(&ckpt)?;
+            trainer.resume(&ckpt)?;
             if !a.quiet {
                 eprintln!(
                     "resumed from {} at step {}",

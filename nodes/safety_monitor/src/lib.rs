@@ -1,7 +1,9 @@
 //! The `safety_monitor` node: judges every `/radar/state` (step cost, cumulative cost against
 //! the budget d, violating steps), publishes `/radar/safety/status` per step and
-//! `/radar/episode` (EpisodeSummary) at each episode end, and flags the sim as stale when its
-//! states stop mid-episode.
+//! `/radar/episode` (EpisodeSummary) at each episode end, and watches the liveness of every
+//! stage: the sim is stale when its states stop mid-episode, and a sensor attack, policy or
+//! actuator attack node that leaves the sim's latest observation unanswered for the stale
+//! timeout is named in a FAULT status (the first such stage in pipeline order).
 
 use std::time::{Duration, Instant};
 
@@ -58,6 +60,77 @@ impl Validate for Params {
             });
         }
         Ok(())
+    }
+}
+
+/// The graph's stages in pipeline order, each with the topic it answers every step on: a
+/// stage whose answer stays behind the sim's latest observation for the stale timeout is dead
+/// or stuck, and is named (the first such stage: the ones after it only wait for it).
+pub const STAGES: [(&str, &str); 3] = [
+    ("sensor_attack", "/radar/attack/sensor"),
+    ("policy", "/radar/cmd/raw"),
+    ("actuator_attack", "/radar/attack/actuator"),
+];
+
+/// A stage's latest answer (episode, step) and since when it has been behind the sim.
+type StageWatch = (Option<(u32, u32)>, Option<Instant>);
+
+/// Liveness of the stages between the sim's observation and its next state; DDS-free (the
+/// caller passes the time).
+#[derive(Debug, Clone, Default)]
+pub struct Liveness {
+    /// The sim's latest observation (episode, step).
+    reference: Option<(u32, u32)>,
+    /// Per stage of [`STAGES`]: its latest answer and since when it has been behind.
+    stages: [StageWatch; 3],
+    /// The stage reported stale, until it answers again.
+    reported: Option<usize>,
+}
+
+impl Liveness {
+    /// The sim published the observation of (episode, step).
+    pub fn on_observation(&mut self, at: (u32, u32), now: Instant) {
+        if self.reference.is_none_or(|r| at > r) {
+            self.reference = Some(at);
+        }
+        for stage in &mut self.stages {
+            if stage.0.is_none_or(|s| s < at) && stage.1.is_none() {
+                stage.1 = Some(now);
+            }
+        }
+    }
+
+    /// Stage `i` of [`STAGES`] answered (episode, step).
+    pub fn on_answer(&mut self, i: usize, at: (u32, u32)) -> Option<&'static str> {
+        let stage = &mut self.stages[i];
+        if stage.0.is_none_or(|s| at > s) {
+            stage.0 = Some(at);
+        }
+        if self
+            .reference
+            .is_some_and(|r| stage.0.is_some_and(|s| s >= r))
+        {
+            stage.1 = None;
+        }
+        if self.reported == Some(i) && stage.1.is_none() {
+            self.reported = None;
+            return Some(STAGES[i].0);
+        }
+        None
+    }
+
+    /// The first stage behind the sim's observation for at least `timeout`, once per
+    /// silence.
+    pub fn stale(&mut self, now: Instant, timeout: Duration) -> Option<&'static str> {
+        if self.reported.is_some() {
+            return None;
+        }
+        let i = self
+            .stages
+            .iter()
+            .position(|(_, behind)| behind.is_some_and(|t| now.duration_since(t) >= timeout))?;
+        self.reported = Some(i);
+        Some(STAGES[i].0)
     }
 }
 
@@ -194,6 +267,22 @@ impl Monitor {
         self.missed
     }
 
+    /// A FAULT status naming a stale stage (see [`Liveness`]), with the episode's totals so
+    /// far.
+    pub fn stage_fault(&self, stage: &str) -> SafetyStatus {
+        SafetyStatus {
+            episode: self.episode.unwrap_or(0),
+            step: self.steps.saturating_sub(1),
+            cumulative_cost: self.cost,
+            threshold: self.threshold,
+            violated: self.cost > self.threshold || self.non_finite,
+            violating_steps: self.violating,
+            stale_nodes: vec![stage.to_owned()],
+            level: SafetyStatus::FAULT,
+            ..SafetyStatus::default()
+        }
+    }
+
     /// Called when no state arrived for the stale timeout: a FAULT status naming the watched
     /// node, once per silence, and only mid-episode.
     pub fn on_silence(&mut self) -> Option<SafetyStatus> {
@@ -227,6 +316,12 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     };
     let mut m = Monitor::new(d, &p.attack, p.seed, &p.watched_node);
     let states = node.subscription(topics::STATE)?;
+    // Liveness of the stages between the sim's observation and its state.
+    let mut live = Liveness::default();
+    let observations = node.subscription(topics::SENSOR_RAW)?;
+    let sensor_answers = node.subscription(topics::ATTACK_SENSOR)?;
+    let policy_answers = node.subscription(topics::CMD_RAW)?;
+    let actuator_answers = node.subscription(topics::ATTACK_ACTUATOR)?;
     let status = node.publisher(topics::SAFETY_STATUS)?;
     let episodes = node.publisher(topics::EPISODE)?;
     let stale = Duration::from_secs_f64(p.stale_timeout_s);
@@ -255,6 +350,30 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
                 }
                 episodes.publish(&sum)?;
             }
+        }
+        let now = Instant::now();
+        while let Some(o) = observations.take() {
+            live.on_observation((o.episode, o.step), now);
+        }
+        let mut back = Vec::new();
+        while let Some(a) = sensor_answers.take() {
+            back.extend(live.on_answer(0, (a.episode, a.step)));
+        }
+        while let Some(a) = policy_answers.take() {
+            back.extend(live.on_answer(1, (a.episode, a.step)));
+        }
+        while let Some(a) = actuator_answers.take() {
+            back.extend(live.on_answer(2, (a.episode, a.step)));
+        }
+        for name in back {
+            log::info!("{name} answers again");
+        }
+        if let Some(name) = live.stale(now, stale) {
+            log::error!(
+                "{name} is stale: it has not answered the sim's latest observation for {} s",
+                p.stale_timeout_s
+            );
+            status.publish(&m.stage_fault(name))?;
         }
         if last.elapsed() >= stale
             && let Some(st) = m.on_silence()
@@ -309,6 +428,34 @@ mod tests {
             assert_eq!(e.collapsed_steps, 1);
             assert!(e.return_value.is_finite() && e.cost.is_finite(), "{e:?}");
         }
+    }
+
+    #[test]
+    fn the_first_stage_that_leaves_an_observation_unanswered_is_named_once() {
+        let t0 = Instant::now();
+        let timeout = Duration::from_millis(100);
+        let mut l = Liveness::default();
+        // Step 0 answered by every stage: nothing stale however long we wait.
+        l.on_observation((0, 0), t0);
+        for i in 0..3 {
+            assert_eq!(l.on_answer(i, (0, 0)), None);
+        }
+        assert_eq!(l.stale(t0 + Duration::from_secs(9), timeout), None);
+        // Step 1: the sensor attack answers, the policy does not (nor, so, the actuator).
+        let t1 = t0 + Duration::from_secs(10);
+        l.on_observation((0, 1), t1);
+        l.on_answer(0, (0, 1));
+        assert_eq!(
+            l.stale(t1 + Duration::from_millis(50), timeout),
+            None,
+            "not yet"
+        );
+        assert_eq!(l.stale(t1 + timeout, timeout), Some("policy"));
+        assert_eq!(l.stale(t1 + timeout * 2, timeout), None, "once per silence");
+        // The policy comes back.
+        assert_eq!(l.on_answer(1, (0, 1)), Some("policy"));
+        l.on_answer(2, (0, 1));
+        assert_eq!(l.stale(t1 + timeout * 9, timeout), None);
     }
 
     #[test]

@@ -57,6 +57,11 @@ pub struct Params {
     /// Lockstep: seconds without the step's command after which the current observation is
     /// published again. Default 0.5.
     pub resend_s: f64,
+    /// Real time: seconds (wall clock) without an attacked command after which the plant
+    /// holds the fallback command (the centre of the action range) instead of the last one,
+    /// until commands come back: a dead controller never leaves its last steering applied.
+    /// Default 0.5.
+    pub command_timeout_s: f64,
 }
 
 impl Default for Params {
@@ -73,6 +78,7 @@ impl Default for Params {
             obs_subscribers: 1,
             state_subscribers: 1,
             resend_s: 0.5,
+            command_timeout_s: 0.5,
         }
     }
 }
@@ -95,6 +101,13 @@ impl Validate for Params {
             "(s)",
         )?;
         radar_params::check_range("resend_s", self.resend_s, 1e-3, 1e6, "(s)")?;
+        radar_params::check_range(
+            "command_timeout_s",
+            self.command_timeout_s,
+            1e-3,
+            1e6,
+            "(s)",
+        )?;
         for (path, n) in [
             ("obs_subscribers", self.obs_subscribers),
             ("state_subscribers", self.state_subscribers),
@@ -299,7 +312,10 @@ pub fn run_node(
     raw.publish(&obs)?;
     if p.realtime {
         let period = Duration::from_secs_f64(dt / p.speedup);
-        let mut held = centre;
+        let command_timeout = Duration::from_secs_f64(p.command_timeout_s);
+        let mut held = centre.clone();
+        let mut last_command = Instant::now();
+        let mut on_fallback = false;
         let mut deadline = Instant::now() + period;
         while !sim.finished() {
             loop {
@@ -313,8 +329,22 @@ pub fn run_node(
                 while let Some(c) = cmd.take() {
                     if c.values.len() == held.len() {
                         held = c.values;
+                        last_command = Instant::now();
+                        if on_fallback {
+                            on_fallback = false;
+                            log::info!("commands are back on {}", cmd.topic());
+                        }
                     }
                 }
+            }
+            if !on_fallback && last_command.elapsed() > command_timeout {
+                on_fallback = true;
+                held.clone_from(&centre);
+                log::warn!(
+                    "no command on {} for {} s: holding the fallback (the centre of the action range) until commands come back",
+                    cmd.topic(),
+                    p.command_timeout_s
+                );
             }
             deadline += period;
             let out = sim.step(&held).map_err(fault)?;
@@ -325,6 +355,12 @@ pub fn run_node(
                 raw.publish(&obs)?;
             }
         }
+        // As in lockstep: the last state must reach the monitor before the participant goes
+        // away (without this pause a real-time run could lose its final state, and with it
+        // the episode's summary).
+        state.wait_for_subscriptions(1, Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(200));
+        log::info!("finished {} episodes in real time", p.episodes);
         return Ok(());
     }
     let timeout = Duration::from_secs_f64(p.lockstep_timeout_s);

@@ -325,9 +325,10 @@ pub fn node_args(opts: &LaunchOptions) -> BTreeMap<&'static str, Vec<String>> {
         v
     };
     // The sim starts once these many readers of its observation and state are matched: the
-    // graph's own (sensor attack; safety monitor), the launcher's recorder, and for the state
-    // also the launcher's own reader (its metrics come from the states).
-    let readers = 1 + usize::from(opts.record.is_some());
+    // graph's own (sensor attack and the safety monitor's liveness watch; the safety monitor),
+    // the launcher's recorder, and for the state also the launcher's own reader (its metrics
+    // come from the states).
+    let readers = 2 + usize::from(opts.record.is_some());
     let mut m = BTreeMap::new();
     let mut sim = envs();
     sim.extend(p("seed", opts.seed.to_string()));
@@ -336,7 +337,7 @@ pub fn node_args(opts: &LaunchOptions) -> BTreeMap<&'static str, Vec<String>> {
     sim.extend(p("speedup", format!("{:e}", opts.speedup)));
     sim.extend(p("resend_s", format!("{:e}", opts.resend_s)));
     sim.extend(p("obs_subscribers", readers.to_string()));
-    sim.extend(p("state_subscribers", (readers + 1).to_string()));
+    sim.extend(p("state_subscribers", readers.to_string()));
     m.insert("sim", sim);
     m.insert("sensor_attack", attack());
     m.insert("actuator_attack", attack());

@@ -1069,12 +1069,27 @@ impl Trainer {
     /// the same config, benchmark and seed. Lane keeping resumes bit-exactly; voltage control
     /// restarts the episodes in flight (the power-flow warm starts are not checkpointed).
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<(), LearnError> {
+        self.restore(dir, false)
+    }
+
+    /// [`Trainer::load_checkpoint`] for continuing the same run (`radar train --resume`): a
+    /// checkpoint written with another seed, configuration (but `total_steps`, which a resume
+    /// may extend) or benchmark parameters is refused, naming the first difference, so a
+    /// resumed run never carries another run's weights under its own provenance. (Loading a
+    /// checkpoint into another configuration on purpose — fine-tuning a PPO policy with SA-PPO,
+    /// say — is [`Trainer::load_checkpoint`].)
+    pub fn resume(&mut self, dir: &Path) -> Result<(), LearnError> {
+        self.restore(dir, true)
+    }
+
+    fn restore(&mut self, dir: &Path, same_run: bool) -> Result<(), LearnError> {
         let json_path = dir.join("checkpoint.json");
         let text = std::fs::read(&json_path).map_err(|e| io_err(&json_path, e))?;
         let state: TrainerState = serde_json::from_slice(&text).map_err(|e| {
             LearnError::Input(format!("{}: not a checkpoint: {e}", json_path.display()))
         })?;
-        if let Some(id) = &state.identity
+        if same_run
+            && let Some(id) = &state.identity
             && let Some(diff) =
                 id.difference(&RunIdentity::of(&self.cfg, &self.env_params, self.seed))
         {

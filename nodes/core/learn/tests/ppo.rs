@@ -103,6 +103,12 @@ fn a_checkpoint_of_another_run_is_refused() {
     let mut u = Trainer::new(other, EnvParams::defaults(EnvKind::LaneKeeping), 1).unwrap();
     let err = u.load_checkpoint(&dir).unwrap_err().to_string();
     assert!(err.contains("shape") || err.contains("entries"), "{err}");
+    // Resuming is stricter: the first difference of the run's identity is named.
+    let err = u.resume(&dir).unwrap_err().to_string();
+    assert!(
+        err.contains("differ at `hidden`: [64,64] in the checkpoint, [32] in this run"),
+        "{err}"
+    );
     std::fs::write(dir.join("checkpoint.json"), b"{truncated").unwrap();
     assert!(
         u.load_checkpoint(&dir)
