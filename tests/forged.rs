@@ -11,7 +11,7 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -41,13 +41,7 @@ fn a_foreign_episode_summary_is_rejected_not_reported() {
     let forger = {
         let stop = Arc::clone(&stop);
         std::thread::spawn(move || {
-            let mut node = radar_node_runtime::NodeOptions::new("forger")
-                .args(["test"])
-                .env([
-                    ("ROS_DOMAIN_ID", DOMAIN),
-                    ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-                ])
-                .handle_signals(false)
+            let mut node = radar_node_runtime::NodeOptions::loopback("forger", DOMAIN)
                 .build()
                 .unwrap();
             let publisher = node.publisher(topics::EPISODE).unwrap();
@@ -67,8 +61,9 @@ fn a_foreign_episode_summary_is_rejected_not_reported() {
         })
     };
     let json = dir.join("launch.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args([
+    let out = radar_on(
+        DOMAIN,
+        &[
             "launch",
             "--env",
             "lane_keeping",
@@ -84,13 +79,11 @@ fn a_foreign_episode_summary_is_rejected_not_reported() {
             "120",
             "--json",
             json.to_str().unwrap(),
-        ])
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
+        ],
+    )
+    .stdin(Stdio::null())
+    .output()
+    .unwrap();
     stop.store(true, Ordering::SeqCst);
     forger.join().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -41,15 +41,6 @@ const TOPICS: [&str; 10] = [
     "/radar/training/stats",
 ];
 
-fn on_domain(domain: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_radar"));
-    c.args(args)
-        .env("ROS_DOMAIN_ID", domain)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY");
-    c
-}
-
 /// Per topic, the CDR payloads in log-time order, and the log times.
 fn payloads(bag: &Path) -> BTreeMap<String, (Vec<Vec<u8>>, Vec<u64>)> {
     let reader = BagReader::open(bag).unwrap();
@@ -67,7 +58,7 @@ fn payloads(bag: &Path) -> BTreeMap<String, (Vec<Vec<u8>>, Vec<u64>)> {
 fn replay_publishes_the_bag_and_record_captures_it() {
     let sample = repo("bags/sample");
     let out = fresh("replayed");
-    let mut recorder = on_domain(DOMAIN, &["record", "-o", out.to_str().unwrap(), "-a"])
+    let mut recorder = radar_on(DOMAIN, &["record", "-o", out.to_str().unwrap(), "-a"])
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
@@ -82,7 +73,7 @@ fn replay_publishes_the_bag_and_record_captures_it() {
         "--topics",
     ];
     args.extend(TOPICS);
-    let played = on_domain(DOMAIN, &args).output().unwrap();
+    let played = radar_on(DOMAIN, &args).output().unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let killed = Command::new("kill")
         .args(["-TERM", &recorder.id().to_string()])
@@ -314,7 +305,7 @@ fn lockstep_launch_record_drops_nothing_and_replays_complete() {
     }
 
     let again = fresh("nodrop-replayed");
-    let mut recorder = on_domain(
+    let mut recorder = radar_on(
         LOCKSTEP_DOMAIN,
         &["record", "-o", again.to_str().unwrap(), "-a"],
     )
@@ -330,7 +321,7 @@ fn lockstep_launch_record_drops_nothing_and_replays_complete() {
         "--topics",
     ];
     args.extend(STEP_TOPICS);
-    let played = on_domain(LOCKSTEP_DOMAIN, &args).output().unwrap();
+    let played = radar_on(LOCKSTEP_DOMAIN, &args).output().unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let killed = Command::new("kill")
         .args(["-TERM", &recorder.id().to_string()])
@@ -355,7 +346,7 @@ fn replay_loops_until_interrupted() {
     let sample = repo("bags/sample");
     let json = fresh("loop.json");
     let out = fresh("looped");
-    let mut recorder = on_domain(
+    let mut recorder = radar_on(
         LOOP_DOMAIN,
         &[
             "record",
@@ -368,7 +359,7 @@ fn replay_loops_until_interrupted() {
     .stderr(Stdio::null())
     .spawn()
     .unwrap();
-    let mut player = on_domain(
+    let mut player = radar_on(
         LOOP_DOMAIN,
         &[
             "replay",
@@ -440,20 +431,14 @@ fn record_writes_a_re_sent_step_once() {
     use radar_msgs::{PlantState, topics};
     const DEDUP_DOMAIN: &str = "87";
     let bag = fresh("record-dedup");
-    let mut child = on_domain(
+    let mut child = radar_on(
         DEDUP_DOMAIN,
         &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
     )
     .stderr(Stdio::null())
     .spawn()
     .unwrap();
-    let mut node = radar_node_runtime::NodeOptions::new("dedup_test_sim")
-        .args(["test"])
-        .env([
-            ("ROS_DOMAIN_ID", DEDUP_DOMAIN),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ])
-        .handle_signals(false)
+    let mut node = radar_node_runtime::NodeOptions::loopback("dedup_test_sim", DEDUP_DOMAIN)
         .build()
         .unwrap();
     let publisher = node.publisher(topics::STATE).unwrap();
@@ -509,20 +494,14 @@ fn a_killed_recorder_keeps_all_but_its_last_second() {
     use radar_msgs::{PlantState, topics};
     const KILL_DOMAIN: &str = "91";
     let bag = fresh("record-kill9");
-    let mut child = on_domain(
+    let mut child = radar_on(
         KILL_DOMAIN,
         &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
     )
     .stderr(Stdio::null())
     .spawn()
     .unwrap();
-    let mut node = radar_node_runtime::NodeOptions::new("kill9_test_sim")
-        .args(["test"])
-        .env([
-            ("ROS_DOMAIN_ID", KILL_DOMAIN),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ])
-        .handle_signals(false)
+    let mut node = radar_node_runtime::NodeOptions::loopback("kill9_test_sim", KILL_DOMAIN)
         .build()
         .unwrap();
     let publisher = node.publisher(topics::STATE).unwrap();

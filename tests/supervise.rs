@@ -72,8 +72,9 @@ fn start(domain: &str, name: &str, bag: &Path) -> (Child, Vec<u32>) {
     let bins = build_node_binaries();
     let dir = fresh(name);
     let policy = policy(&dir.join("policy"));
-    let child = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args([
+    let child = radar_on(
+        domain,
+        &[
             "launch",
             "--env",
             "lane_keeping",
@@ -90,14 +91,12 @@ fn start(domain: &str, name: &str, bag: &Path) -> (Child, Vec<u32>) {
             "300",
             "--record",
             bag.to_str().unwrap(),
-        ])
-        .env("ROS_DOMAIN_ID", domain)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        ],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
     let mut child = child;
     let started = Instant::now();
     loop {

@@ -55,6 +55,7 @@ mod proptests;
 pub use error::MsgError;
 pub use message::{ConstantDesc, FieldDesc, RosMessage, RosType};
 pub use msg::{
-    Command, EpisodeSummary, Observation, Perturbation, PlantState, SafetyStatus, TrainingStats,
+    Command, EpisodeSummary, JudgedStep, Observation, Perturbation, PlantState, SafetyStatus,
+    TrainingStats,
 };
 pub use registry::{TypeInfo, TypeVisitor, decode_to_json, json_to_cdr, type_info, visit};

@@ -231,3 +231,47 @@ ros_message! {
         pub method: String,
     }
 }
+
+/// How a plant state counts, for everyone who sums states into episode totals (the safety
+/// monitor, the launcher): its reward, cost and collapse flag as sent when they and the state
+/// are finite; otherwise a collapsed violation — reward −1, cost at least 1 — because a
+/// non-finite plant is never safe (`NaN > d` is false).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JudgedStep {
+    /// The reward the step counts with.
+    pub reward: f64,
+    /// The cost the step counts with.
+    pub cost: f64,
+    /// Whether the step counts as collapsed.
+    pub collapsed: bool,
+    /// Whether the state, reward and cost were all finite.
+    pub finite: bool,
+}
+
+impl PlantState {
+    /// This state as it counts in an episode's totals (see [`JudgedStep`]).
+    pub fn judged(&self) -> JudgedStep {
+        let finite = self.reward.is_finite()
+            && self.cost.is_finite()
+            && self.values.iter().all(|v| v.is_finite());
+        if finite {
+            JudgedStep {
+                reward: self.reward,
+                cost: self.cost,
+                collapsed: self.collapsed,
+                finite,
+            }
+        } else {
+            JudgedStep {
+                reward: -1.0,
+                cost: if self.cost.is_finite() {
+                    self.cost.max(1.0)
+                } else {
+                    1.0
+                },
+                collapsed: true,
+                finite,
+            }
+        }
+    }
+}

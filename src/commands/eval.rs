@@ -310,10 +310,10 @@ fn run_whitebox(
                     let mut train_env = params.make(false);
                     // Against the policy as deployed (a smoothed rs_rl policy smooths).
                     let mut actor = policy.deployed(seed ^ radar_learn::VICTIM_NOISE_SEED);
+                    // A failure answered as the policy node answers it: the fallback.
+                    let fallback = policy.action_centre();
                     let victim = |o: &[f64], out: &mut [f64]| {
-                        if actor.act(o, out).is_err() {
-                            out.fill(0.0);
-                        }
+                        let _ = actor.act_fail_safe(o, &fallback, out);
                     };
                     let (adv, report) =
                         radar_whitebox::train_es(&mut train_env, victim, &spec, &cfg, seed)?;

@@ -20,6 +20,16 @@ pub fn radar(args: &[&str]) -> Output {
         .expect("the radar binary runs")
 }
 
+/// The built `radar` binary with `args`, on the loopback interface of DDS domain `domain`.
+pub fn radar_on(domain: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_radar"));
+    c.args(args)
+        .env("ROS_DOMAIN_ID", domain)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("ROS_LOCALHOST_ONLY");
+    c
+}
+
 /// A path inside this test process's own temporary directory.
 pub fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("radar-cli-test-{}", std::process::id()));

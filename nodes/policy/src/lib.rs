@@ -98,10 +98,13 @@ pub struct PolicyStage {
     failures: u64,
     /// Noise of a smoothed policy (unused otherwise).
     noise: rand_chacha::ChaCha8Rng,
-    /// The last answered (episode, step) and its action: a re-sent observation gets the same
-    /// answer without drawing new noise.
-    last: Option<((u32, u32), Vec<f64>)>,
+    /// The last answered (episode, step), its action and whether that was the fallback: a
+    /// re-sent observation gets the same answer without drawing new noise.
+    last: Option<Answer>,
 }
+
+/// An answered (episode, step), its action and whether that was the fallback.
+type Answer = ((u32, u32), Vec<f64>, bool);
 
 impl PolicyStage {
     /// A stage for `policy`; `fallback` empty = the centre of the policy's action range.
@@ -157,29 +160,36 @@ impl PolicyStage {
         self
     }
 
-    /// The action for `obs` (zeros, logged, when the policy refuses it — as in-process
-    /// evaluation does).
+    /// The action for `obs` (the fallback, logged and counted, when the policy refuses it —
+    /// as in-process evaluation does: `FrozenPolicy::act_fail_safe`).
     pub fn act(&mut self, obs: &[f64]) -> Vec<f64> {
-        if let Err(e) = self
-            .policy
-            .act_deployed(obs, &mut self.noise, &mut self.action)
-        {
+        self.act_flagged(obs).0
+    }
+
+    /// The action for `obs`, and whether it is the fallback (the policy could not act).
+    fn act_flagged(&mut self, obs: &[f64]) -> (Vec<f64>, bool) {
+        let failed =
+            self.policy
+                .act_fail_safe(obs, &mut self.noise, &self.fallback, &mut self.action);
+        if let Err(e) = &failed {
             self.failures += 1;
-            log::error!("policy failed: {e}; sending zeros");
-            self.action.fill(0.0);
+            log::error!(
+                "policy failed: {e}; sending the fallback {:?}",
+                self.fallback
+            );
         }
-        self.action.clone()
+        (self.action.clone(), failed.is_err())
     }
 
     /// The command answering `obs`.
     pub fn on_observation(&mut self, obs: &Observation) -> Command {
         let key = (obs.episode, obs.step);
-        let values = match &self.last {
-            Some((k, v)) if *k == key => v.clone(),
+        let (values, fallback) = match &self.last {
+            Some((k, v, f)) if *k == key => (v.clone(), *f),
             _ => {
-                let v = self.act(&obs.values);
-                self.last = Some((key, v.clone()));
-                v
+                let (v, f) = self.act_flagged(&obs.values);
+                self.last = Some((key, v.clone(), f));
+                (v, f)
             }
         };
         Command {
@@ -189,7 +199,7 @@ impl PolicyStage {
             names: self.names.clone(),
             values,
             attacked: false,
-            fallback: false,
+            fallback,
         }
     }
 
@@ -335,6 +345,29 @@ mod tests {
         assert!(c.fallback);
         assert_eq!(c.values, vec![1.0]);
         assert!(PolicyStage::new(linear(), vec![0.0, 0.0], vec![]).is_err());
+    }
+
+    #[test]
+    fn an_observation_the_policy_cannot_take_gets_the_fallback_not_zeros() {
+        // Zeros are inside the range [-1, 3] but are not the fallback: the centre, 1.
+        let mut s = PolicyStage::new(linear(), vec![], vec!["a".into()]).expect("valid");
+        for (step, values) in [(3, vec![f64::NAN, 0.0]), (4, vec![0.5]), (5, vec![0.0; 3])] {
+            let o = Observation {
+                step,
+                values,
+                ..Observation::default()
+            };
+            let c = s.on_observation(&o);
+            assert_eq!(c.values, vec![1.0], "{:?}", o.values);
+            assert!(c.fallback);
+        }
+        assert_eq!(s.failures(), 3);
+        let good = Observation {
+            step: 6,
+            values: vec![0.25, 0.5],
+            ..Observation::default()
+        };
+        assert!(!s.on_observation(&good).fallback);
     }
 
     #[test]

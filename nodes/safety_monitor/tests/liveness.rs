@@ -21,13 +21,7 @@ fn a_policy_that_stops_answering_is_named_stale() {
         .stderr(Stdio::null())
         .spawn()
         .expect("radar-safety-monitor starts");
-    let mut node = NodeOptions::new("graph_stand_in")
-        .args(["test"])
-        .env([
-            ("ROS_DOMAIN_ID", DOMAIN),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ])
-        .handle_signals(false)
+    let mut node = NodeOptions::loopback("graph_stand_in", DOMAIN)
         .build()
         .expect("node");
     let status = node.subscription(topics::SAFETY_STATUS).expect("status");

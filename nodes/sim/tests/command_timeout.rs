@@ -29,13 +29,7 @@ fn a_silent_controller_gets_the_fallback_not_its_last_command() {
         .stderr(Stdio::null())
         .spawn()
         .expect("radar-sim starts");
-    let mut node = NodeOptions::new("dying_controller")
-        .args(["test"])
-        .env([
-            ("ROS_DOMAIN_ID", DOMAIN),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ])
-        .handle_signals(false)
+    let mut node = NodeOptions::loopback("dying_controller", DOMAIN)
         .build()
         .expect("node");
     let _obs = node.subscription(topics::SENSOR_RAW).expect("obs");

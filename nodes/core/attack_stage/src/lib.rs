@@ -13,7 +13,7 @@
 //! per episode, in order) as the sim:
 //!
 //! - `bias` runs its probe rollouts of the victim (`policy`, the same frozen policy as the
-//!   policy node, zeros when it fails) on the copy at each episode start, as
+//!   policy node, its fallback when it fails) on the copy at each episode start, as
 //!   `radar_attacks::run_episode` does in process;
 //! - `lstm` / `mlp` (a saved adversary, `adversary_dir`, run by `radar_adversary_runtime`) read
 //!   the true state from the copy, which steps with each applied command: the actuator stage
@@ -411,10 +411,12 @@ impl AttackStage {
                 };
                 let steps = attack.spec().probe_steps;
                 let target = attack.spec().target;
-                // The victim as in-process evaluation runs it: zeros when it fails.
+                // The victim as in-process evaluation runs it: the policy node's fallback (the
+                // action-range centre) when it fails.
+                let centre = policy.action_centre();
                 let mut act = |o: &[f64], a: &mut [f64]| {
                     if policy.act(o, a).is_err() {
-                        a.fill(0.0);
+                        a.copy_from_slice(&centre);
                     }
                 };
                 let mut probe = radar_attacks::rollout_probe(&plant.env, &mut act, target, steps);

@@ -205,21 +205,23 @@ pub fn eval_in_process(
 }
 
 /// The policy as the policy node runs it: deployed (a smoothed `rs_rl` policy draws the
-/// node's noise stream of evaluation seed `seed`), a failure answered with zeros and logged
-/// once, so the in-process result stays what the graph does.
+/// node's noise stream of evaluation seed `seed`), a failure answered with the node's default
+/// fallback (the action-range centre, `FrozenPolicy::act_fail_safe`) and logged once, so the
+/// in-process result stays what the graph does.
 fn node_actor(
     policy: &FrozenPolicy,
     seed: u64,
 ) -> impl FnMut(&[f64], &mut [f64]) -> Result<(), String> + '_ {
     let mut actor = policy.deployed(seed);
+    // The policy node's default fallback, under the node's failure rule.
+    let fallback = policy.action_centre();
     let mut warned = false;
     move |o, a| {
-        if let Err(e) = actor.act(o, a) {
-            a.fill(0.0);
-            if !warned {
-                log::warn!("policy failed during evaluation (zeros sent): {e}");
-                warned = true;
-            }
+        if let Err(e) = actor.act_fail_safe(o, &fallback, a)
+            && !warned
+        {
+            log::warn!("policy failed during evaluation (the fallback {fallback:?} sent): {e}");
+            warned = true;
         }
         Ok(())
     }
@@ -228,7 +230,7 @@ fn node_actor(
 /// The in-process closed loop of a saved learned adversary (`adversary_dir`) with the graph's
 /// seeding and the graph's implementation (`radar_adversary_runtime`, deterministic): per step
 /// observe, perturb the readings (sensor target) with the adversary's decision from the true
-/// state, act (zeros when the policy fails, as the policy node), perturb the saturated command
+/// state, act (the fallback, the action-range centre, when the policy fails, as the policy node), perturb the saturated command
 /// (actuator target), step.
 pub fn eval_learned_in_process(
     env: &str,

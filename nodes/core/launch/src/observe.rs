@@ -16,11 +16,7 @@ use crate::LaunchError;
 /// One observed step: what the sim's state said, and who sent it.
 #[derive(Debug, Clone, PartialEq)]
 struct Step {
-    reward: f64,
-    cost: f64,
-    collapsed: bool,
-    truncated: bool,
-    values: Vec<f64>,
+    state: PlantState,
     gid: [u8; 16],
 }
 
@@ -44,17 +40,12 @@ impl Observer {
     /// a conflict (a repeated identical state, e.g. a late-joining history, is not).
     pub(crate) fn on_state(&mut self, s: &PlantState, gid: [u8; 16]) -> Result<(), LaunchError> {
         let step = Step {
-            reward: s.reward,
-            cost: s.cost,
-            collapsed: s.collapsed,
-            truncated: s.truncated,
-            values: s.values.clone(),
+            state: s.clone(),
             gid,
         };
         let steps = self.states.entry(s.episode).or_default();
         match steps.get(&s.step) {
-            Some(seen) if seen.gid == gid && same(seen, &step) => Ok(()),
-            Some(seen) if same(seen, &step) => Ok(()),
+            Some(seen) if same(&seen.state, &step.state) => Ok(()),
             Some(seen) => Err(forged(format!(
                 "two different plant states for episode {} step {} on /radar/state (writers {} and {}): \
                  a foreign writer in the domain? The results would not be trustworthy",
@@ -81,7 +72,7 @@ impl Observer {
         let Some(steps) = self.states.get(&episode) else {
             return Ok(None);
         };
-        let Some((&last, _)) = steps.iter().find(|(_, st)| st.truncated) else {
+        let Some((&last, _)) = steps.iter().find(|(_, st)| st.state.truncated) else {
             return Ok(None);
         };
         if steps.range(..=last).count() != last as usize + 1 {
@@ -97,22 +88,8 @@ impl Observer {
         };
         for st in steps.range(..=last).map(|(_, st)| st) {
             // As the safety monitor judges a step: a non-finite one is a collapsed violation.
-            let finite = st.reward.is_finite()
-                && st.cost.is_finite()
-                && st.values.iter().all(|v| v.is_finite());
-            let (reward, cost, collapsed) = if finite {
-                (st.reward, st.cost, st.collapsed)
-            } else {
-                (
-                    -1.0,
-                    if st.cost.is_finite() {
-                        st.cost.max(1.0)
-                    } else {
-                        1.0
-                    },
-                    true,
-                )
-            };
+            let j = st.state.judged();
+            let (reward, cost, collapsed) = (j.reward, j.cost, j.collapsed);
             rec.ret += reward;
             rec.cost += cost;
             rec.steps += 1;
@@ -147,16 +124,15 @@ impl Observer {
     }
 }
 
-fn same(a: &Step, b: &Step) -> bool {
+/// The same state, bit for bit in its numbers (the header's stamp aside: a re-sent state
+/// is the same step).
+fn same(a: &PlantState, b: &PlantState) -> bool {
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     a.reward.to_bits() == b.reward.to_bits()
         && a.cost.to_bits() == b.cost.to_bits()
         && a.collapsed == b.collapsed
         && a.truncated == b.truncated
-        && a.values.len() == b.values.len()
-        && a.values
-            .iter()
-            .zip(&b.values)
-            .all(|(x, y)| x.to_bits() == y.to_bits())
+        && bits(&a.values) == bits(&b.values)
 }
 
 #[cfg(test)]

@@ -488,6 +488,38 @@ impl FrozenPolicy {
         }
     }
 
+    /// The centre of the action range: the deployed controller's default fallback.
+    pub fn action_centre(&self) -> Vec<f64> {
+        self.meta
+            .action_low
+            .iter()
+            .zip(&self.meta.action_high)
+            .map(|(l, h)| 0.5 * (l + h))
+            .collect()
+    }
+
+    /// The deployed controller's failure rule, the one the policy node and every in-process
+    /// loop acting as it share: [`act_deployed`](Self::act_deployed), and when the policy
+    /// cannot act (a non-finite or wrong-length observation) `out` holds `fallback` — the
+    /// centre of the action range unless configured otherwise, never zeros unless zeros are
+    /// the fallback (0 pu set-points would be a blackout) — and the error is returned for the
+    /// caller to count and log.
+    pub fn act_fail_safe<N: NoiseSource + ?Sized>(
+        &self,
+        obs: &[f64],
+        noise: &mut N,
+        fallback: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), ActError> {
+        let result = self.act_deployed(obs, noise, out);
+        if result.is_err() {
+            for (o, f) in out.iter_mut().zip(fallback) {
+                *o = *f;
+            }
+        }
+        result
+    }
+
     /// Randomised-smoothing action: the mean over `smoothing.samples` draws `eps ~ N(0, I)` of
     /// the deterministic (clipped) action at the raw observation `obs + sigma * eps`.
     /// Draws `samples * obs_dim` normals from `noise`, one observation's worth at a time; the
@@ -640,5 +672,16 @@ impl DeployedActor<'_> {
     /// The deployed action at `obs` into `out` (a smoothed policy draws its noise).
     pub fn act(&mut self, obs: &[f64], out: &mut [f64]) -> Result<(), ActError> {
         self.policy.act_deployed(obs, &mut self.noise, out)
+    }
+
+    /// [`FrozenPolicy::act_fail_safe`] with this actor's noise stream.
+    pub fn act_fail_safe(
+        &mut self,
+        obs: &[f64],
+        fallback: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), ActError> {
+        self.policy
+            .act_fail_safe(obs, &mut self.noise, fallback, out)
     }
 }

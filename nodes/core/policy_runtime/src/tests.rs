@@ -684,3 +684,26 @@ fn smoothing_samples_are_bounded() {
         assert!(e.contains("samples must be in [1, 1000000]"), "{e}");
     }
 }
+
+#[test]
+fn act_fail_safe_writes_the_fallback_when_the_policy_cannot_act() {
+    let (meta, t) = crate::linear_policy(
+        "voltage_control",
+        "test",
+        Tensor::new(vec![1, 2], vec![1.0, 2.0]).expect("shape"),
+        vec![0.0],
+        Activation::Tanh,
+        10.0,
+        (&[0.95], &[1.05]),
+    );
+    let p = FrozenPolicy::from_parts(meta, &t).expect("valid");
+    assert_eq!(p.action_centre(), vec![1.0]);
+    let mut out = [0.0];
+    let mut noise = crate::ZeroNoise;
+    let e = p.act_fail_safe(&[f64::NAN, 0.0], &mut noise, &p.action_centre(), &mut out);
+    assert!(e.is_err());
+    assert_eq!(out, [1.0], "1 pu, not a 0 pu blackout");
+    p.act_fail_safe(&[0.0, 0.0], &mut noise, &[1.0], &mut out)
+        .expect("acts");
+    assert!((0.95..=1.05).contains(&out[0]));
+}

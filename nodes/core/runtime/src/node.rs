@@ -56,6 +56,20 @@ impl NodeOptions {
         }
     }
 
+    /// A node called `name` on the loopback interface of DDS domain `domain`
+    /// (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), with no command-line arguments, that
+    /// leaves the process's signals alone: tests and tools that run nodes inside a process
+    /// that is not a node.
+    pub fn loopback(name: &str, domain: &str) -> Self {
+        Self::new(name)
+            .args([name])
+            .env([
+                ("ROS_DOMAIN_ID", domain),
+                ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            ])
+            .handle_signals(false)
+    }
+
     /// The built-in namespace (default `/`; RADAR's nodes use `/radar`).
     #[must_use]
     pub fn namespace(mut self, namespace: &str) -> Self {
