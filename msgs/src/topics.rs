@@ -215,6 +215,16 @@ impl Qos {
         }
     }
 
+    /// Best effort, volatile, keep last `depth` (REP 2003's sensor-data profile has depth 5;
+    /// rclcpp's clock profile depth 1). A best-effort reader matches reliable writers too.
+    pub const fn best_effort(depth: u32) -> Qos {
+        Qos {
+            reliability: Reliability::BestEffort,
+            durability: Durability::Volatile,
+            history: History::KeepLast(depth),
+        }
+    }
+
     /// The history depth (0 for keep all, as rmw reports it).
     pub const fn depth(&self) -> u32 {
         match self.history {
@@ -479,6 +489,12 @@ pub const CLOCK: Topic<Clock> = Topic::new(
     Qos::reliable(1),
     "simulation time (sim), for use_sim_time",
 );
+
+/// The QoS a node reads `/clock` with under `use_sim_time`: rclcpp's clock profile (best
+/// effort, keep last 1), so it follows `ros2 bag play --clock`, Gazebo and rclcpp clock
+/// publishers (best effort) as well as the sim's (reliable) — a reliable reader would never
+/// match a best-effort writer.
+pub const CLOCK_READER_QOS: Qos = Qos::best_effort(1);
 
 /// Every RADAR topic.
 pub static ALL: &[TopicInfo] = &[

@@ -62,6 +62,9 @@ pub struct Params {
     /// until commands come back: a dead controller never leaves its last steering applied.
     /// Default 0.5.
     pub command_timeout_s: f64,
+    /// Publish the simulation time on `/clock`. Default true; false when another clock (a
+    /// bag played with `--clock`, Gazebo) drives the graph's `use_sim_time` nodes.
+    pub publish_clock: bool,
 }
 
 impl Default for Params {
@@ -79,6 +82,7 @@ impl Default for Params {
             state_subscribers: 1,
             resend_s: 0.5,
             command_timeout_s: 0.5,
+            publish_clock: true,
         }
     }
 }
@@ -277,7 +281,11 @@ pub fn run_node(
     let mut sim = Sim::new(env, p.seed, p.episodes);
     let raw = node.publisher(topics::SENSOR_RAW)?;
     let state = node.publisher(topics::STATE)?;
-    let clock = node.publisher(topics::CLOCK)?;
+    let clock = if p.publish_clock {
+        Some(node.publisher(topics::CLOCK)?)
+    } else {
+        None
+    };
     let cmd = node.subscription(topics::CMD_ATTACKED)?;
     let startup = Duration::from_secs_f64(p.startup_timeout_s);
     // The monitor must see every state; lockstep also needs the whole loop connected.
@@ -349,7 +357,9 @@ pub fn run_node(
             deadline += period;
             let out = sim.step(&held).map_err(fault)?;
             state.publish(&out.state)?;
-            clock.publish(&Clock { clock: out.clock })?;
+            if let Some(clock) = &clock {
+                clock.publish(&Clock { clock: out.clock })?;
+            }
             if let Some(o) = out.next {
                 obs = o;
                 raw.publish(&obs)?;
@@ -377,7 +387,9 @@ pub fn run_node(
             if let Some(out) = sim.on_command(&c).map_err(fault)? {
                 progressed = true;
                 state.publish(&out.state)?;
-                clock.publish(&Clock { clock: out.clock })?;
+                if let Some(clock) = &clock {
+                    clock.publish(&Clock { clock: out.clock })?;
+                }
                 if let Some(o) = out.next {
                     obs = o;
                     raw.publish(&obs)?;

@@ -1,6 +1,7 @@
 //! The real-time sim fails safe when its controller dies: after `command_timeout_s` without an
 //! attacked command it holds the fallback (the centre of the action range) instead of the last
-//! command. The `radar-sim` binary over loopback DDS (domain 93); every wait bounded.
+//! command; and with `publish_clock:=false` it leaves `/clock` to another clock. The
+//! `radar-sim` binary over loopback DDS (domain 93); every wait bounded.
 
 use std::process::{Command as Process, Stdio};
 use std::time::{Duration, Instant};
@@ -21,6 +22,8 @@ fn a_silent_controller_gets_the_fallback_not_its_last_command() {
             "speedup:=2.0",
             "-p",
             "command_timeout_s:=0.3",
+            "-p",
+            "publish_clock:=false",
         ])
         .env("ROS_DOMAIN_ID", DOMAIN)
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -34,6 +37,9 @@ fn a_silent_controller_gets_the_fallback_not_its_last_command() {
         .expect("node");
     let _obs = node.subscription(topics::SENSOR_RAW).expect("obs");
     let states = node.subscription(topics::STATE).expect("states");
+    let clock = node
+        .subscription_on::<radar_msgs::rosgraph_msgs::Clock>("/clock", topics::CLOCK_READER_QOS)
+        .expect("clock");
     let cmd = node.publisher(topics::CMD_ATTACKED).expect("cmd");
     let started = Instant::now();
     // Steer hard for 1.5 s of wall clock, then fall silent (the controller died).
@@ -55,6 +61,9 @@ fn a_silent_controller_gets_the_fallback_not_its_last_command() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+    // publish_clock:=false: another clock drives the graph, the sim sends none.
+    assert_eq!(clock.publisher_count(), 0, "the sim published /clock");
+    assert!(clock.take().is_none(), "a /clock message arrived");
     let _ = sim.kill();
     let _ = sim.wait();
     assert!(

@@ -327,7 +327,7 @@ impl Node {
         };
         if use_sim_time {
             let subscription =
-                node.subscription_inner(topics::CLOCK.name(), topics::CLOCK.qos(), false)?;
+                node.subscription_inner(topics::CLOCK.name(), topics::CLOCK_READER_QOS, false)?;
             node.clock = Some(SimClock {
                 subscription,
                 latest: Mutex::new(Time::default()),

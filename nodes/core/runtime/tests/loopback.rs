@@ -184,6 +184,26 @@ fn remapping_and_sim_time() {
     );
 }
 
+/// `use_sim_time` follows a best-effort `/clock` writer (`ros2 bag play --clock`, rclcpp's
+/// clock publishers): a reliable reader would never match it.
+#[test]
+fn sim_time_follows_a_best_effort_clock() {
+    let mut a = node("bag_player", 36, &[]);
+    let b = node("follower", 36, &["-p", "use_sim_time:=true"]);
+    let clock = a
+        .publisher_on::<Clock>("/clock", radar_msgs::topics::Qos::best_effort(1))
+        .unwrap();
+    let t = Time {
+        sec: 42,
+        nanosec: 7,
+    };
+    until(
+        "the simulated time from a best-effort writer",
+        || clock.publish(&Clock { clock: t.clone() }).unwrap(),
+        || (b.now() == t).then_some(()),
+    );
+}
+
 #[test]
 fn names_parameters_and_stop() {
     let n = node(
