@@ -684,7 +684,7 @@ fn launch_inner(
             let at = *sim_done_at.get_or_insert_with(Instant::now);
             if at.elapsed() > Duration::from_secs(5) {
                 return Err(LaunchError::Timeout(format!(
-                    "the sim finished but only {} of {} episode summaries arrived",
+                    "the sim finished but only {} of {} episodes arrived complete (every state and the monitor's summary)",
                     got.len(),
                     opts.episodes
                 )));
