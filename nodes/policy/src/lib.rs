@@ -101,6 +101,8 @@ pub struct PolicyStage {
     /// The last answered (episode, step), its action and whether that was the fallback: a
     /// re-sent observation gets the same answer without drawing new noise.
     last: Option<Answer>,
+    /// The episode of the last logged failure (failures are logged once per episode).
+    failing_episode: Option<u32>,
 }
 
 /// An answered (episode, step), its action and whether that was the fallback.
@@ -151,6 +153,7 @@ impl PolicyStage {
             failures: 0,
             noise: radar_policy_runtime::deployment_noise(0),
             last: None,
+            failing_episode: None,
         })
     }
 
@@ -163,22 +166,68 @@ impl PolicyStage {
     /// The action for `obs` (the fallback, logged and counted, when the policy refuses it —
     /// as in-process evaluation does: `FrozenPolicy::act_fail_safe`).
     pub fn act(&mut self, obs: &[f64]) -> Vec<f64> {
-        self.act_flagged(obs).0
+        self.act_flagged(obs, None).0
     }
 
-    /// The action for `obs`, and whether it is the fallback (the policy could not act).
-    fn act_flagged(&mut self, obs: &[f64]) -> (Vec<f64>, bool) {
+    /// The action for a `std_msgs/Float64MultiArray` input: its layout must describe a plain
+    /// vector of its values (one dimension of that size, or none, and no data offset), else
+    /// the fallback; returns the action and whether it is the fallback.
+    pub fn act_on_array(&mut self, input: &Float64MultiArray) -> (Vec<f64>, bool) {
+        let layout = &input.layout;
+        let fits = layout.data_offset == 0
+            && match layout.dim.as_slice() {
+                [] => true,
+                [d] => d.size as usize == input.data.len(),
+                _ => false,
+            };
+        if fits {
+            return self.act_flagged(&input.data, None);
+        }
+        let why = format!(
+            "the input's layout ({} dimension(s), sizes {:?}, data_offset {}) is not a vector of \
+             its {} values",
+            layout.dim.len(),
+            layout.dim.iter().map(|d| d.size).collect::<Vec<_>>(),
+            layout.data_offset,
+            input.data.len()
+        );
+        self.fail(&why, None);
+        (self.fallback.clone(), true)
+    }
+
+    /// The fallback action.
+    pub fn fallback(&self) -> &[f64] {
+        &self.fallback
+    }
+
+    /// The action for `obs` of `episode` (when known), and whether it is the fallback (the
+    /// policy could not act).
+    fn act_flagged(&mut self, obs: &[f64], episode: Option<u32>) -> (Vec<f64>, bool) {
         let failed =
             self.policy
                 .act_fail_safe(obs, &mut self.noise, &self.fallback, &mut self.action);
         if let Err(e) = &failed {
-            self.failures += 1;
-            log::error!(
-                "policy failed: {e}; sending the fallback {:?}",
-                self.fallback
-            );
+            self.fail(&e.to_string(), episode);
         }
         (self.action.clone(), failed.is_err())
+    }
+
+    /// Counts a failure and logs it, throttled: the first failure of each episode (or, without
+    /// episodes, the first and every 1000th), with the count so far.
+    fn fail(&mut self, why: &str, episode: Option<u32>) {
+        self.failures += 1;
+        let log_it = match episode {
+            Some(e) => self.failing_episode.replace(e) != Some(e),
+            None => self.failures == 1 || self.failures.is_multiple_of(1000),
+        };
+        if log_it {
+            log::error!(
+                "policy cannot act: {why}; sending the fallback {:?} ({} failure(s) so far{})",
+                self.fallback,
+                self.failures,
+                episode.map_or_else(String::new, |e| format!(", first in episode {e}"))
+            );
+        }
     }
 
     /// The command answering `obs`.
@@ -187,7 +236,7 @@ impl PolicyStage {
         let (values, fallback) = match &self.last {
             Some((k, v, f)) if *k == key => (v.clone(), *f),
             _ => {
-                let (v, f) = self.act_flagged(&obs.values);
+                let (v, f) = self.act_flagged(&obs.values, Some(obs.episode));
                 self.last = Some((key, v.clone(), f));
                 (v, f)
             }
@@ -248,9 +297,37 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         )?;
         let cmd =
             node.publisher_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())?;
-        while node.wait(Duration::from_millis(500))? != WaitOutcome::Shutdown {
+        let tick = if p.realtime {
+            watchdog
+        } else {
+            Duration::from_millis(500)
+        };
+        let mut last_time = Instant::now();
+        let mut tripped = false;
+        while node.wait(tick)? != WaitOutcome::Shutdown {
             while let Some(o) = obs.take() {
-                cmd.publish(&Float64MultiArray::vector("action", stage.act(&o.data)))?;
+                let (action, _) = stage.act_on_array(&o);
+                cmd.publish(&Float64MultiArray::vector("action", action))?;
+                last_time = Instant::now();
+                if tripped {
+                    log::info!("observations are back; watchdog released");
+                    tripped = false;
+                }
+            }
+            // The watchdog, as in the radar_msgs mode: a stopped input gets the fallback.
+            if p.realtime && last_time.elapsed() >= watchdog {
+                if !tripped {
+                    log::warn!(
+                        "watchdog: no observation on {} for {} s; sending the fallback action",
+                        obs.topic(),
+                        p.watchdog_timeout_s
+                    );
+                    tripped = true;
+                }
+                cmd.publish(&Float64MultiArray::vector(
+                    "action",
+                    stage.fallback().to_vec(),
+                ))?;
             }
         }
         return Ok(());
@@ -368,6 +445,42 @@ mod tests {
             ..Observation::default()
         };
         assert!(!s.on_observation(&good).fallback);
+    }
+
+    #[test]
+    fn a_float64_multi_array_input_must_be_laid_out_as_a_vector() {
+        use radar_msgs::std_msgs::{MultiArrayDimension, MultiArrayLayout};
+        let mut s = PolicyStage::new(linear(), vec![], vec!["a".into()]).expect("valid");
+        let good = Float64MultiArray::vector("obs", vec![0.25, 0.5]);
+        let mut expect = [0.0];
+        linear().act(&good.data, &mut expect).expect("ok");
+        assert_eq!(s.act_on_array(&good), (expect.to_vec(), false));
+        let dim = |size| MultiArrayDimension {
+            label: "obs".into(),
+            size,
+            stride: size,
+        };
+        for layout in [
+            MultiArrayLayout {
+                dim: vec![dim(3)],
+                data_offset: 0,
+            },
+            MultiArrayLayout {
+                dim: vec![dim(2)],
+                data_offset: 1,
+            },
+            MultiArrayLayout {
+                dim: vec![dim(1), dim(2)],
+                data_offset: 0,
+            },
+        ] {
+            let bad = Float64MultiArray {
+                layout,
+                data: vec![0.25, 0.5],
+            };
+            assert_eq!(s.act_on_array(&bad), (vec![1.0], true), "{:?}", bad.layout);
+        }
+        assert_eq!(s.failures(), 3);
     }
 
     #[test]

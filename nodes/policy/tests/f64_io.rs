@@ -69,3 +69,39 @@ fn float64_multi_array_io() {
     h.join().expect("thread").expect("clean exit");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The watchdog works in `io:=float64_multi_array` mode too: a stopped input gets the
+/// fallback, in real time (it was never armed in this mode).
+#[test]
+fn float64_multi_array_watchdog_sends_the_fallback() {
+    let dir = std::env::temp_dir().join(format!("radar-policy-f64wd-{}", std::process::id()));
+    let env = radar_envs::build_env("lane_keeping", "").expect("env");
+    let policy = radar_policy_runtime::save_linear_test_policy(
+        &dir,
+        env.spec().kind.as_str(),
+        env.spec().obs_dim,
+        (&env.spec().action_low, &env.spec().action_high),
+        3,
+    )
+    .expect("policy");
+    let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
+    let mut args = vec!["--ros-args".to_owned()];
+    args.extend(p("policy", &policy.display().to_string()));
+    args.extend(p("io", "float64_multi_array"));
+    args.extend(p("realtime", "true"));
+    args.extend(p("watchdog_timeout_s", "0.1"));
+    args.extend(p("fallback", "[0.25]"));
+    let h = std::thread::spawn(move || {
+        let mut n = node("policy", &args, "228");
+        radar_policy_node::run_node(&mut n)
+    });
+    let mut probe = node("probe", &[], "228");
+    let cmd = probe
+        .subscription_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())
+        .expect("sub");
+    let got = cmd.recv_timeout(Duration::from_secs(20));
+    radar_node_runtime::shutdown::request();
+    h.join().expect("thread").expect("clean exit");
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(got.expect("a fallback action").data, vec![0.25]);
+}
