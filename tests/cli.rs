@@ -8,8 +8,6 @@
 
 mod common;
 
-use std::process::Command;
-
 use common::*;
 
 fn csv_rows(text: &str) -> Vec<Vec<f64>> {
@@ -497,12 +495,7 @@ fn launch_through_the_graph_equals_eval_in_process() {
         "120",
     ];
     launch_args.extend(common);
-    let o = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args(&launch_args)
-        .env("ROS_DOMAIN_ID", "78")
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
-        .unwrap();
+    let o = radar_on("78", &launch_args).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let e: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&eval_json).unwrap()).unwrap();

@@ -44,8 +44,9 @@ fn launch_record_then_replay_reproduces_the_commands() {
     let policy = train_tiny_policy("policy", "1").join("policy.json");
     let other = train_tiny_policy("other", "2").join("policy.json");
     let bag = fresh("bag");
-    let o = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args([
+    let o = radar_on(
+        "79",
+        &[
             "launch",
             "--env",
             "lane_keeping",
@@ -65,11 +66,10 @@ fn launch_record_then_replay_reproduces_the_commands() {
             "120",
             "--record",
             bag.to_str().unwrap(),
-        ])
-        .env("ROS_DOMAIN_ID", "79")
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
-        .unwrap();
+        ],
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
 
     let o = radar(&["bag", "info", "--json", bag.to_str().unwrap()]);
@@ -123,8 +123,9 @@ fn launch_record_then_replay_reproduces_the_commands() {
     // A run that fails still leaves a finished bag; a used bag directory is refused.
     let failed = fresh("failed-bag");
     let launch = |record: &Path, episodes: &str, timeout: &str| {
-        Command::new(env!("CARGO_BIN_EXE_radar"))
-            .args([
+        radar_on(
+            "79",
+            &[
                 "launch",
                 "--env",
                 "lane_keeping",
@@ -140,11 +141,10 @@ fn launch_record_then_replay_reproduces_the_commands() {
                 timeout,
                 "--record",
                 record.to_str().unwrap(),
-            ])
-            .env("ROS_DOMAIN_ID", "79")
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .output()
-            .unwrap()
+            ],
+        )
+        .output()
+        .unwrap()
     };
     fails(&launch(&failed, "1000", "2"), "launch:");
     let o = radar(&["bag", "verify", failed.to_str().unwrap()]);
@@ -226,36 +226,36 @@ fn record_stops_on_sigterm_and_on_duration_with_a_finished_bag() {
             .collect()
     };
     let all = fresh("record-all");
-    let o = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args([
+    let o = radar_on(
+        "82",
+        &[
             "record",
             "-o",
             all.to_str().unwrap(),
             "-a",
             "--duration",
             "0.5",
-        ])
-        .env("ROS_DOMAIN_ID", "82")
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
-        .unwrap();
+        ],
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(topic_count(&all).len(), topics::ALL.len());
 
     let some = fresh("record-some");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_radar"))
-        .args([
+    let mut child = radar_on(
+        "82",
+        &[
             "record",
             "-o",
             some.to_str().unwrap(),
             "/radar/state",
             "/clock",
-        ])
-        .env("ROS_DOMAIN_ID", "82")
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+    )
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])

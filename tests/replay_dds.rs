@@ -269,9 +269,9 @@ fn lockstep_launch_record_drops_nothing_and_replays_complete() {
     let policy = train_tiny_policy("nodrop-policy", "4").join("policy.json");
     let bag = fresh("nodrop-bag");
     let episodes = EPISODES.to_string();
-    let mut launch = Command::new(env!("CARGO_BIN_EXE_radar"));
-    launch
-        .args([
+    let mut launch = radar_on(
+        LOCKSTEP_DOMAIN,
+        &[
             "launch",
             "--env",
             "lane_keeping",
@@ -289,10 +289,8 @@ fn lockstep_launch_record_drops_nothing_and_replays_complete() {
             "120",
             "--record",
             bag.to_str().unwrap(),
-        ])
-        .env("ROS_DOMAIN_ID", LOCKSTEP_DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY");
+        ],
+    );
     let o = launch.output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let every: Vec<(u32, u32)> = (0..EPISODES)

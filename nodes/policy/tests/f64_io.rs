@@ -10,14 +10,9 @@ use radar_node_runtime::{Node, NodeOptions};
 fn node(name: &str, args: &[String], domain: &str) -> Node {
     let mut argv = vec!["test".to_owned()];
     argv.extend_from_slice(args);
-    NodeOptions::new(name)
+    NodeOptions::loopback(name, domain)
         .namespace("/radar")
         .args(argv)
-        .env([
-            ("ROS_DOMAIN_ID", domain),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ])
-        .handle_signals(false)
         .build()
         .expect("node")
 }
