@@ -497,6 +497,11 @@ pub struct ResolvedParam {
     pub value: ParamValue,
     /// `-p` or `--params-file FILE` (with the node key).
     pub origin: String,
+    /// Set by a wildcard section of a parameters file (`/**`, `/radar/*`): a file shared by
+    /// several nodes, whose keys need not all be this node's. An unknown key from such a
+    /// section is ignored (as rclcpp ignores undeclared parameters); an unknown key of this
+    /// node's own section or of `-p` stays an error.
+    pub shared: bool,
 }
 
 /// The parameters of one node, resolved from the command line.
@@ -549,6 +554,7 @@ impl NodeParams {
                         ResolvedParam {
                             value: value.clone(),
                             origin: origin.clone(),
+                            shared: wildcard_pass && origin.starts_with("--params-file"),
                         },
                     );
                 }
@@ -652,6 +658,72 @@ impl NodeParams {
     /// Reads the parameters into `T` and validates it (unknown keys, types and ranges are
     /// errors naming the key and where it was set); keys not set take `T`'s defaults.
     pub fn parse<T: DeserializeOwned + radar_params::Validate>(&self) -> Result<T, ParamsError> {
+        // rclcpp-style files: `qos_overrides.<topic>.…` entries are accepted (not applied yet:
+        // each node's QoS is its topics'), and unknown keys of shared sections are other
+        // nodes' parameters.
+        let mut own = self.clone();
+        let overrides: Vec<String> = own
+            .values
+            .keys()
+            .filter(|k| k.starts_with("qos_overrides."))
+            .cloned()
+            .collect();
+        if !overrides.is_empty() {
+            log::warn!(
+                "{}: qos_overrides are accepted but not applied ({}); the node keeps its topics' QoS",
+                self.fqn,
+                overrides.join(", ")
+            );
+            for k in &overrides {
+                own.values.remove(k);
+            }
+        }
+        for _ in 0..=own.values.len() {
+            match own.parse_once::<T>() {
+                Err(ParamsError::Invalid {
+                    error: radar_params::ParamError::Schema { path, message, .. },
+                    ..
+                }) if message.contains("unknown field") && own.drop_shared(&path, &message) => {}
+                other => return other,
+            }
+        }
+        own.parse_once::<T>()
+    }
+
+    /// Removes the shared (wildcard-section) parameters an unknown-field error at `path`
+    /// points at; returns whether there were any.
+    fn drop_shared(&mut self, path: &str, message: &str) -> bool {
+        // The path names the unknown key itself (`<node>.ros__parameters.group.key`); serde's
+        // message names it too ("unknown field `key`, expected …").
+        let prefix = format!("{}.ros__parameters.", self.fqn);
+        let field = message.split('`').nth(1).unwrap_or_default();
+        let key = match path.strip_prefix(&prefix) {
+            Some(k) if !k.is_empty() => k.to_owned(),
+            _ if !field.is_empty() => field.to_owned(),
+            _ => return false,
+        };
+        let under = format!("{key}.");
+        let doomed: Vec<String> = self
+            .values
+            .iter()
+            .filter(|(name, p)| p.shared && (*name == &key || name.starts_with(&under)))
+            .map(|(name, _)| name.clone())
+            .collect();
+        if doomed.is_empty() {
+            return false;
+        }
+        for name in &doomed {
+            log::warn!(
+                "{}: {name} ({}) is not a parameter of this node; ignored (a shared section)",
+                self.fqn,
+                self.values[name].origin
+            );
+            self.values.remove(name);
+        }
+        true
+    }
+
+    fn parse_once<T: DeserializeOwned + radar_params::Validate>(&self) -> Result<T, ParamsError> {
         let tree = self.to_yaml_tree()?;
         let mut doc = serde_yaml::Mapping::new();
         let mut body = serde_yaml::Mapping::new();
@@ -864,6 +936,58 @@ mod tests {
         fn validate(&self) -> Result<(), radar_params::Violation> {
             radar_params::check_range("gain", self.gain, -10.0, 10.0, "")
         }
+    }
+
+    /// rclcpp-style shared files: a `/**` section may hold other nodes' keys and
+    /// `qos_overrides`; this node's own section and `-p` stay strict.
+    #[test]
+    fn shared_sections_may_hold_other_nodes_keys() {
+        let from_file = |key: &str, name: &str, v: ParamValue| {
+            (
+                key.to_owned(),
+                name.to_owned(),
+                v,
+                format!("--params-file shared.yaml ({key})"),
+            )
+        };
+        let shared = vec![
+            from_file("/**", "gain", ParamValue::Double(2.0)),
+            from_file("/**", "watchdog_timeout_s", ParamValue::Double(0.5)),
+            from_file("/**", "group.other", ParamValue::Integer(1)),
+            from_file(
+                "/**",
+                "qos_overrides./radar/state.subscription.depth",
+                ParamValue::Integer(5),
+            ),
+            from_file("/radar/echo", "group.n", ParamValue::Integer(7)),
+        ];
+        let p = NodeParams::from_entries(shared.clone(), "/radar/echo");
+        let parsed: P = p.parse().expect("other nodes' keys are ignored");
+        assert_eq!((parsed.gain, parsed.group.n), (2.0, 7));
+        // A misspelled key in the node's own section is still an error naming it.
+        let mut own = shared.clone();
+        own.push(from_file("/radar/echo", "gian", ParamValue::Double(1.0)));
+        let e = NodeParams::from_entries(own, "/radar/echo")
+            .parse::<P>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("unknown field `gian`") && e.contains("shared.yaml"),
+            "{e}"
+        );
+        // And so is one given with -p.
+        let mut cli = shared;
+        cli.push((
+            "/**".into(),
+            "gian".into(),
+            ParamValue::Double(1.0),
+            "-p gian:=1".into(),
+        ));
+        let e = NodeParams::from_entries(cli, "/radar/echo")
+            .parse::<P>()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `gian`"), "{e}");
     }
 
     #[test]
