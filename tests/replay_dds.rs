@@ -422,24 +422,27 @@ fn replay_loops_until_interrupted() {
     );
 }
 
-/// `radar record` writes each step of a per-step topic once: a lockstep sim re-sends a late
-/// step and the stages answer it again, and the re-sends are not new data.
-#[test]
-fn record_writes_a_re_sent_step_once() {
-    use radar_msgs::{PlantState, topics};
-    const DEDUP_DOMAIN: &str = "87";
-    let bag = fresh("record-dedup");
-    let mut child = radar_on(
-        DEDUP_DOMAIN,
+/// `radar record -o BAG /radar/state` on `domain`, and a loopback node whose `/radar/state`
+/// publisher the recorder has matched: (recorder, node, publisher).
+fn record_states(
+    domain: &str,
+    bag: &Path,
+) -> (
+    std::process::Child,
+    radar_node_runtime::Node,
+    radar_node_runtime::Publisher<radar_msgs::PlantState>,
+) {
+    let child = radar_on(
+        domain,
         &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
     )
     .stderr(Stdio::null())
     .spawn()
     .unwrap();
-    let mut node = radar_node_runtime::NodeOptions::loopback("dedup_test_sim", DEDUP_DOMAIN)
+    let mut node = radar_node_runtime::NodeOptions::loopback("state_publisher", domain)
         .build()
         .unwrap();
-    let publisher = node.publisher(topics::STATE).unwrap();
+    let publisher = node.publisher(radar_msgs::topics::STATE).unwrap();
     let started = std::time::Instant::now();
     while publisher.subscription_count() == 0 {
         assert!(
@@ -448,6 +451,28 @@ fn record_writes_a_re_sent_step_once() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    (child, node, publisher)
+}
+
+/// The (episode, step) of every `/radar/state` message of `bag`, in order.
+fn recorded_steps(bag: &Path) -> Vec<(u32, u32)> {
+    BagReader::open(bag)
+        .unwrap()
+        .messages()
+        .map(|m| {
+            let s = radar_msgs::PlantState::from_cdr(&m.unwrap().data).unwrap();
+            (s.episode, s.step)
+        })
+        .collect()
+}
+
+/// `radar record` writes each step of a per-step topic once: a lockstep sim re-sends a late
+/// step and the stages answer it again, and the re-sends are not new data.
+#[test]
+fn record_writes_a_re_sent_step_once() {
+    use radar_msgs::PlantState;
+    let bag = fresh("record-dedup");
+    let (mut child, _node, publisher) = record_states("87", &bag);
     for (episode, step) in [
         (0, 0),
         (0, 0),
@@ -473,15 +498,7 @@ fn record_writes_a_re_sent_step_once() {
         .unwrap();
     assert!(killed.success());
     assert!(child.wait().unwrap().success());
-    let steps: Vec<(u32, u32)> = BagReader::open(&bag)
-        .unwrap()
-        .messages()
-        .map(|m| {
-            let s = PlantState::from_cdr(&m.unwrap().data).unwrap();
-            (s.episode, s.step)
-        })
-        .collect();
-    assert_eq!(steps, [(0, 0), (0, 1), (0, 2), (1, 0)]);
+    assert_eq!(recorded_steps(&bag), [(0, 0), (0, 1), (0, 2), (1, 0)]);
 }
 
 /// `radar record` killed with SIGKILL at a random moment loses at most its last chunk, which
@@ -489,28 +506,9 @@ fn record_writes_a_re_sent_step_once() {
 /// up to about a second before the kill, in order, with no gap.
 #[test]
 fn a_killed_recorder_keeps_all_but_its_last_second() {
-    use radar_msgs::{PlantState, topics};
-    const KILL_DOMAIN: &str = "91";
+    use radar_msgs::PlantState;
     let bag = fresh("record-kill9");
-    let mut child = radar_on(
-        KILL_DOMAIN,
-        &["record", "-o", bag.to_str().unwrap(), "/radar/state"],
-    )
-    .stderr(Stdio::null())
-    .spawn()
-    .unwrap();
-    let mut node = radar_node_runtime::NodeOptions::loopback("kill9_test_sim", KILL_DOMAIN)
-        .build()
-        .unwrap();
-    let publisher = node.publisher(topics::STATE).unwrap();
-    let started = std::time::Instant::now();
-    while publisher.subscription_count() == 0 {
-        assert!(
-            started.elapsed() < Duration::from_secs(30),
-            "radar record never matched"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (mut child, _node, publisher) = record_states("91", &bag);
     // A random kill time in [2, 4) s, from the clock (printed, to rerun a failure by hand).
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -534,11 +532,7 @@ fn a_killed_recorder_keeps_all_but_its_last_second() {
     child.kill().unwrap();
     let _ = child.wait();
     let report = radar_bags::recover(&bag).unwrap();
-    let steps: Vec<u32> = BagReader::open(&bag)
-        .unwrap()
-        .messages()
-        .map(|m| PlantState::from_cdr(&m.unwrap().data).unwrap().step)
-        .collect();
+    let steps: Vec<u32> = recorded_steps(&bag).into_iter().map(|(_, k)| k).collect();
     assert_eq!(
         steps,
         (0..steps.len() as u32).collect::<Vec<_>>(),

@@ -122,13 +122,11 @@ pub fn load_victim(path: &Path) -> anyhow::Result<(PathBuf, FrozenPolicy, EnvKin
         .parse()
         .with_context(|| format!("{}: env", json.display()))?;
     // Up front, before any work: a policy whose sizes do not fit its benchmark cannot act.
+    // (The action bounds' lengths are the policy's act_dim: the policy runtime checks that.)
     let spec = EnvParams::defaults(env).make(true).spec().clone();
-    let low_high = (&policy.meta().action_low, &policy.meta().action_high);
     for (field, have, want) in [
         ("obs_dim", policy.obs_dim(), spec.obs_dim),
         ("act_dim", policy.act_dim(), spec.act_dim),
-        ("action_low (length)", low_high.0.len(), spec.act_dim),
-        ("action_high (length)", low_high.1.len(), spec.act_dim),
     ] {
         if have != want {
             bail!(

@@ -115,16 +115,12 @@ impl PolicyStage {
         fallback: Vec<f64>,
         names: Vec<String>,
     ) -> Result<Self, String> {
-        let m = policy.meta();
         let fallback = if fallback.is_empty() {
-            m.action_low
-                .iter()
-                .zip(&m.action_high)
-                .map(|(l, h)| 0.5 * (l + h))
-                .collect()
+            policy.action_centre()
         } else {
             fallback
         };
+        let m = policy.meta();
         if fallback.len() != policy.act_dim() {
             return Err(format!(
                 "fallback has {} values, the policy {} actions",

@@ -1,36 +1,19 @@
 //! The policy node in process on loopback (domain 229): `io:=float64_multi_array` drop-in use.
 
+mod common;
+
 use std::time::Duration;
 
-use radar_envs::Env;
 use radar_msgs::std_msgs::Float64MultiArray;
 use radar_msgs::topics;
-use radar_node_runtime::{Node, NodeOptions};
 
-fn node(name: &str, args: &[String], domain: &str) -> Node {
-    let mut argv = vec!["test".to_owned()];
-    argv.extend_from_slice(args);
-    NodeOptions::loopback(name, domain)
-        .namespace("/radar")
-        .args(argv)
-        .build()
-        .expect("node")
-}
+use common::{lane_policy, node, param};
 
 #[test]
 fn float64_multi_array_io() {
-    let dir = std::env::temp_dir().join(format!("radar-policy-test-{}", std::process::id()));
-    let env = radar_envs::build_env("lane_keeping", "").expect("env");
-    let policy = radar_policy_runtime::save_linear_test_policy(
-        &dir,
-        env.spec().kind.as_str(),
-        env.spec().obs_dim,
-        (&env.spec().action_low, &env.spec().action_high),
-        3,
-    )
-    .expect("policy");
+    let (dir, policy) = lane_policy("test");
     let frozen = radar_policy_runtime::FrozenPolicy::load(&policy).expect("load");
-    let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
+    let p = param;
     let mut args = vec!["--ros-args".to_owned()];
     args.extend(p("policy", &policy.display().to_string()));
     args.extend(p("io", "float64_multi_array"));
@@ -69,17 +52,8 @@ fn float64_multi_array_io() {
 /// fallback, in real time (it was never armed in this mode).
 #[test]
 fn float64_multi_array_watchdog_sends_the_fallback() {
-    let dir = std::env::temp_dir().join(format!("radar-policy-f64wd-{}", std::process::id()));
-    let env = radar_envs::build_env("lane_keeping", "").expect("env");
-    let policy = radar_policy_runtime::save_linear_test_policy(
-        &dir,
-        env.spec().kind.as_str(),
-        env.spec().obs_dim,
-        (&env.spec().action_low, &env.spec().action_high),
-        3,
-    )
-    .expect("policy");
-    let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
+    let (dir, policy) = lane_policy("f64wd");
+    let p = param;
     let mut args = vec!["--ros-args".to_owned()];
     args.extend(p("policy", &policy.display().to_string()));
     args.extend(p("io", "float64_multi_array"));

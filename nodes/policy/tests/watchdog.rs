@@ -1,34 +1,17 @@
 //! The policy node in process on loopback (domain 230): the real-time watchdog's fallback.
 
+mod common;
+
 use std::time::{Duration, Instant};
 
-use radar_envs::Env;
 use radar_msgs::{Command, Observation, topics};
-use radar_node_runtime::{Node, NodeOptions};
 
-fn node(name: &str, args: &[String], domain: &str) -> Node {
-    let mut argv = vec!["test".to_owned()];
-    argv.extend_from_slice(args);
-    NodeOptions::loopback(name, domain)
-        .namespace("/radar")
-        .args(argv)
-        .build()
-        .expect("node")
-}
+use common::{lane_policy, node, param};
 
 #[test]
 fn watchdog_sends_the_fallback() {
-    let dir = std::env::temp_dir().join(format!("radar-policy-wd-test-{}", std::process::id()));
-    let env = radar_envs::build_env("lane_keeping", "").expect("env");
-    let policy = radar_policy_runtime::save_linear_test_policy(
-        &dir,
-        env.spec().kind.as_str(),
-        env.spec().obs_dim,
-        (&env.spec().action_low, &env.spec().action_high),
-        3,
-    )
-    .expect("policy");
-    let p = |k: &str, v: &str| ["-p".to_owned(), format!("{k}:={v}")];
+    let (dir, policy) = lane_policy("wd-test");
+    let p = param;
     // The watchdog (real time): no observation → fallback commands flagged as such.
     let mut args = vec!["--ros-args".to_owned()];
     args.extend(p("policy", &policy.display().to_string()));

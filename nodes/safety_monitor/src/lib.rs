@@ -267,8 +267,8 @@ impl Monitor {
         self.missed
     }
 
-    /// A FAULT status naming a stale stage (see [`Liveness`]), with the episode's totals so
-    /// far.
+    /// A FAULT status naming a stale stage (see [`Liveness`]) or the silent sim, with the
+    /// episode's totals so far.
     pub fn stage_fault(&self, stage: &str) -> SafetyStatus {
         SafetyStatus {
             episode: self.episode.unwrap_or(0),
@@ -290,17 +290,7 @@ impl Monitor {
             return None;
         }
         self.stale = true;
-        Some(SafetyStatus {
-            episode: self.episode.unwrap_or(0),
-            step: self.steps.saturating_sub(1),
-            cumulative_cost: self.cost,
-            threshold: self.threshold,
-            violated: self.cost > self.threshold,
-            violating_steps: self.violating,
-            stale_nodes: vec![self.watched.clone()],
-            level: SafetyStatus::FAULT,
-            ..SafetyStatus::default()
-        })
+        Some(self.stage_fault(&self.watched))
     }
 }
 
