@@ -322,9 +322,13 @@ fn bag_directory_errors() {
     assert_eq!(fs::read_to_string(&meta_path).expect("read"), good);
 }
 
-#[test]
-fn a_corrupt_chunk_is_an_error_and_recover_skips_it() {
-    let tmp = TempDir::new("badchunk");
+/// A 6-step sample bag in `tmp/bag` of uncompressed 1 KiB chunks with one byte changed in the
+/// first record holding `needle` (its chunk's CRC no longer matches): (the bag, the messages
+/// written, the file's bytes after the change).
+fn sample_bag_damaged_at(
+    tmp: &TempDir,
+    needle: &[u8],
+) -> (std::path::PathBuf, Vec<sample::SampleMessage>, Vec<u8>) {
     let dir = tmp.join("bag");
     let options = WriterOptions {
         chunk_size: 1 << 10,
@@ -334,14 +338,20 @@ fn a_corrupt_chunk_is_an_error_and_recover_skips_it() {
     let (_, written) = sample::write_sample_bag(&dir, options, 6).expect("write");
     let file = dir.join("bag_0.mcap");
     let mut bytes = fs::read(&file).expect("read");
-    // A string inside the third chunk's records: its CRC no longer matches.
-    let needle = b"env-4-";
     let at = bytes
         .windows(needle.len())
         .position(|w| w == needle)
         .expect("found");
     bytes[at] = b'E';
     fs::write(&file, &bytes).expect("write");
+    (dir, written, bytes)
+}
+
+#[test]
+fn a_corrupt_chunk_is_an_error_and_recover_skips_it() {
+    let tmp = TempDir::new("badchunk");
+    // A string inside the third chunk's records: its CRC no longer matches.
+    let (dir, written, _) = sample_bag_damaged_at(&tmp, b"env-4-");
     let bag = BagReader::open(&dir).expect("the summary is intact");
     let err = bag.messages().find_map(Result::err).expect("a read error");
     assert!(
@@ -579,15 +589,8 @@ fn a_bag_never_reads_or_rewrites_a_file_outside_its_directory() {
 #[test]
 fn a_damaged_first_chunk_loses_only_its_own_messages() {
     let tmp = TempDir::new("firstchunk");
-    let dir = tmp.join("bag");
-    let options = WriterOptions {
-        chunk_size: 1 << 10,
-        compression: Compression::None,
-        ..WriterOptions::default()
-    };
-    let (_, written) = sample::write_sample_bag(&dir, options, 6).expect("write");
-    let file = dir.join("bag_0.mcap");
-    let mut bytes = fs::read(&file).expect("read");
+    let (dir, written, bytes) = sample_bag_damaged_at(&tmp, b"env-0-");
+    // The summary (intact) says how many chunks there are.
     let chunks = BagReader::open(&dir)
         .expect("open")
         .info()
@@ -595,13 +598,6 @@ fn a_damaged_first_chunk_loses_only_its_own_messages() {
         .files[0]
         .chunk_count;
     assert!(chunks >= 3, "{chunks} chunks");
-    let needle = b"env-0-";
-    let at = bytes
-        .windows(needle.len())
-        .position(|w| w == needle)
-        .expect("found");
-    bytes[at] = b'E';
-    fs::write(&file, &bytes).expect("write");
     let recovered = recover(&dir).expect("recover");
     let got = read_all(&dir);
     let FileAction::Rewritten {
