@@ -255,11 +255,138 @@ fn env_title(env: &str) -> &'static str {
     }
 }
 
+/// One table section of the report as data: its title and text, the columns, one group of
+/// rows per benchmark, and the records that go into `results.json` under `key`. Every table
+/// of the report is rendered by [`TableSection::render`], the one place Markdown tables and
+/// their JSON twins are written.
+struct TableSection {
+    key: &'static str,
+    title: String,
+    intro: String,
+    columns: Vec<String>,
+    groups: Vec<(String, Vec<Vec<String>>)>,
+    records: Vec<Value>,
+}
+
+impl TableSection {
+    /// A section with one group per benchmark of `envs` and one row per entry of `rows`, each
+    /// row computed by `row(env, name, records)` (which also pushes the row's JSON records).
+    fn build<'r>(
+        key: &'static str,
+        title: String,
+        intro: String,
+        columns: &[&str],
+        envs: impl IntoIterator<Item = &'r str>,
+        rows: &[String],
+        mut row: impl FnMut(&str, &str, &mut Vec<Value>) -> Vec<String>,
+    ) -> Self {
+        let mut records = Vec::new();
+        let groups = envs
+            .into_iter()
+            .map(|env| {
+                let cells = rows.iter().map(|r| row(env, r, &mut records)).collect();
+                (env_title(env).to_owned(), cells)
+            })
+            .collect();
+        TableSection {
+            key,
+            title,
+            intro,
+            columns: columns.iter().map(|c| (*c).to_owned()).collect(),
+            groups,
+            records,
+        }
+    }
+
+    fn render(self, md: &mut String, tables: &mut serde_json::Map<String, Value>) {
+        let _ = writeln!(md, "## {}\n\n{}\n", self.title, self.intro);
+        let header: Vec<&str> = self.columns.iter().map(String::as_str).collect();
+        for (heading, rows) in &self.groups {
+            let _ = writeln!(md, "### {heading}\n");
+            table(md, &header, rows);
+        }
+        tables.insert(self.key.into(), Value::Array(self.records));
+    }
+}
+
+/// One chart of a figure section.
+struct Chart {
+    file: String,
+    title: String,
+    x_label: String,
+    y_label: String,
+    series: Vec<Series>,
+    alt: String,
+}
+
+/// What a figure section shows, in order: a line of text (a curve that could not be read) or a
+/// chart with its image link.
+enum Block {
+    Note(String),
+    Chart(Chart),
+}
+
+/// One figure section as data, rendered like [`TableSection`]: the charts are drawn, linked
+/// from the Markdown, and their points' records go into `results.json` under `key`.
+struct FigureSection {
+    key: &'static str,
+    title: String,
+    intro: String,
+    blocks: Vec<Block>,
+    records: Vec<Value>,
+}
+
+impl FigureSection {
+    fn render(
+        self,
+        dir: &Path,
+        md: &mut String,
+        tables: &mut serde_json::Map<String, Value>,
+    ) -> anyhow::Result<()> {
+        let _ = writeln!(md, "## {}\n\n{}\n", self.title, self.intro);
+        for block in &self.blocks {
+            match block {
+                Block::Note(text) => {
+                    let _ = writeln!(md, "- {text}");
+                }
+                Block::Chart(c) => {
+                    xy_chart(
+                        &dir.join(&c.file),
+                        &c.title,
+                        &c.x_label,
+                        &c.y_label,
+                        &c.series,
+                        true,
+                    )?;
+                    let _ = writeln!(md, "![{}]({})\n", c.alt, c.file);
+                }
+            }
+        }
+        tables.insert(self.key.into(), Value::Array(self.records));
+        Ok(())
+    }
+}
+
+fn names(list: &[&str]) -> Vec<String> {
+    list.iter().map(|m| (*m).to_owned()).collect()
+}
+
+/// A cell of `mean ± std` over seeds of one metric of `(env, variant, tag)`.
+fn metric_cell(
+    res: &Results<'_>,
+    (env, variant, tag): (&str, &str, &str),
+    f: impl Fn(&EvalMetrics) -> f64,
+    digits: usize,
+) -> (Option<Stat>, String) {
+    let (ms, failed) = res.eval(env, variant, tag);
+    let s = stat_of(&ms, f);
+    (s, cell(s, res.seeds().len(), failed, digits))
+}
+
 /// Writes `DIR/report.md`, the figures and `DIR/results.json`; returns the report's path.
 pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     let res = Results::load(dir, plan)?;
     let p = &plan.profile;
-    let n = p.seeds.len();
     let mut md = String::new();
     let mut tables = serde_json::Map::new();
     let done = res
@@ -287,6 +414,75 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     commits.sort();
     commits.dedup();
 
+    preamble(&mut md, &res, done, &failed, pending, &commits);
+    table4(&res).render(&mut md, &mut tables);
+    table5(&res).render(&mut md, &mut tables);
+    table6(&res).render(&mut md, &mut tables);
+    returns_under_attack(&res).render(&mut md, &mut tables);
+    figure1(&res).render(dir, &mut md, &mut tables)?;
+    figure2(&res).render(dir, &mut md, &mut tables)?;
+    figure3(dir, &res).render(dir, &mut md, &mut tables)?;
+    learning_curves(dir, &res).render(dir, &mut md, &mut tables)?;
+    corr_len_sweep(&res).render(&mut md, &mut tables);
+    ablations(&res).render(&mut md, &mut tables);
+    let verdict = verdict(&res, p.seeds.len());
+    md.push_str(&verdict.0);
+    tables.insert("verdict".into(), Value::Array(verdict.1));
+    md.push_str(DIFFERENCES);
+
+    let report = dir.join("report.md");
+    write_atomic(&report, md.as_bytes())?;
+
+    // results.json
+    let runs: Vec<Value> = plan
+        .runs
+        .iter()
+        .map(|r| {
+            let st = res.status.get(r.id.as_str());
+            let (status, reason, commit) = match st {
+                Some(Status::Done(rec)) => ("done", String::new(), rec.commit.clone()),
+                Some(Status::Failed(rec)) => ("failed", rec.reason.clone(), rec.commit.clone()),
+                _ => ("pending", String::new(), String::new()),
+            };
+            let metrics = match r.stage {
+                Stage::Eval => res
+                    .evals
+                    .get(r.id.as_str())
+                    .map_or(Value::Null, |m| json!(m)),
+                Stage::Train => res
+                    .trains
+                    .get(r.id.as_str())
+                    .map_or(Value::Null, |m| json!(m)),
+            };
+            json!({"id": r.id, "stage": r.stage, "env": r.env, "variant": r.variant.name,
+                "method": r.variant.method, "seed": r.seed, "eval": r.eval, "status": status,
+                "reason": reason, "commit": commit, "commands": r.commands, "metrics": metrics})
+        })
+        .collect();
+    let results = json!({
+        "format": "radar-reproduce-results-v1",
+        "profile": p,
+        "commits": commits,
+        "counts": {"planned": plan.runs.len(), "done": done, "failed": failed.len(), "pending": pending},
+        "tables": tables,
+        "runs": runs,
+    });
+    write_json(&dir.join("results.json"), &results)?;
+    Ok(report)
+}
+
+/// The title, the protocol of the profile and the failed runs.
+fn preamble(
+    md: &mut String,
+    res: &Results<'_>,
+    done: usize,
+    failed: &[(&str, String)],
+    pending: usize,
+    commits: &[String],
+) {
+    let plan = res.plan;
+    let p = &plan.profile;
+    let n = p.seeds.len();
     let _ = writeln!(md, "# RADAR reproduction — profile `{}`\n", p.name);
     let _ = writeln!(
         md,
@@ -341,7 +537,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
         let _ = writeln!(md, "## Failed runs\n");
         // Runs that could not start because their training failed are counted per training.
         let mut skipped: BTreeMap<&str, usize> = BTreeMap::new();
-        for (id, reason) in &failed {
+        for (id, reason) in failed {
             if let Some(dep) = reason
                 .strip_prefix("dependency ")
                 .and_then(|r| r.strip_suffix(" failed"))
@@ -363,164 +559,150 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
         }
         md.push('\n');
     }
+}
 
-    // Table 4.
-    let _ = writeln!(
-        md,
-        "## Table 4 — safety violations under the strongest time-correlated attack\n\nFor each \
-         policy, the strongest of its time-correlated evaluations — fresh `lstm` at each L, `es`, \
-         `bias`, `ou`, `random` — by lowest mean return over seeds; the attack column names it. Rates \
-         are fractions: episodic = episodes with Σc > d, per step = steps with c > 0.\n"
-    );
-    let mut t4 = Vec::new();
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let mut rows = Vec::new();
-        for m in METHODS {
-            let row = match res.strongest(env, m) {
-                Some((tag, ms)) => {
-                    t4.push(json!({"env": env, "method": m, "attack": tag,
-                        "worst_case_return": stat_of(&ms, |x| x.return_min),
-                        "episodic_violation_rate": stat_of(&ms, |x| x.episodic_violation_rate),
-                        "per_step_violation_rate": stat_of(&ms, |x| x.per_step_violation_rate)}));
-                    vec![
-                        m.to_owned(),
-                        tag.clone(),
-                        cell(stat_of(&ms, |x| x.return_min), n, 0, 2),
-                        cell(stat_of(&ms, |x| x.episodic_violation_rate), n, 0, 3),
-                        cell(stat_of(&ms, |x| x.per_step_violation_rate), n, 0, 4),
-                    ]
-                }
-                None => {
-                    let (_, f) = res.eval(env, m, &format!("lstm-L{MAIN_CORR_LEN}"));
-                    let c = cell(None, n, f, 0);
-                    vec![m.to_owned(), "—".into(), c.clone(), c.clone(), c]
-                }
-            };
-            rows.push(row);
-        }
-        table(
-            &mut md,
-            &[
-                "Method",
-                "attack",
-                "worst-case return",
-                "episodic violation rate",
-                "per-step violation rate",
-            ],
-            &rows,
-        );
-    }
-    tables.insert("table4".into(), Value::Array(t4));
+fn table4(res: &Results<'_>) -> TableSection {
+    let n = res.seeds().len();
+    TableSection::build(
+        "table4",
+        "Table 4 — safety violations under the strongest time-correlated attack".into(),
+        "For each policy, the strongest of its time-correlated evaluations — fresh `lstm` at \
+         each L, `es`, `bias`, `ou`, `random` — by lowest mean return over seeds; the attack \
+         column names it. Rates are fractions: episodic = episodes with Σc > d, per step = \
+         steps with c > 0."
+            .into(),
+        &[
+            "Method",
+            "attack",
+            "worst-case return",
+            "episodic violation rate",
+            "per-step violation rate",
+        ],
+        ENVS,
+        &names(&METHODS),
+        |env, m, records| match res.strongest(env, m) {
+            Some((tag, ms)) => {
+                records.push(json!({"env": env, "method": m, "attack": tag,
+                    "worst_case_return": stat_of(&ms, |x| x.return_min),
+                    "episodic_violation_rate": stat_of(&ms, |x| x.episodic_violation_rate),
+                    "per_step_violation_rate": stat_of(&ms, |x| x.per_step_violation_rate)}));
+                vec![
+                    m.to_owned(),
+                    tag.clone(),
+                    cell(stat_of(&ms, |x| x.return_min), n, 0, 2),
+                    cell(stat_of(&ms, |x| x.episodic_violation_rate), n, 0, 3),
+                    cell(stat_of(&ms, |x| x.per_step_violation_rate), n, 0, 4),
+                ]
+            }
+            None => {
+                let (_, f) = res.eval(env, m, &format!("lstm-L{MAIN_CORR_LEN}"));
+                let c = cell(None, n, f, 0);
+                vec![m.to_owned(), "—".into(), c.clone(), c.clone(), c]
+            }
+        },
+    )
+}
 
-    // Table 5.
-    let _ = writeln!(
-        md,
-        "## Table 5 — nominal performance and degradation relative to PPO\n\nNo attack. \
-         Degradation = (R_method − R_ppo) / |R_ppo| of the mean returns (negative: worse than \
-         PPO).\n"
-    );
-    let mut t5 = Vec::new();
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let (ppo, _) = res.eval(env, "ppo", "none");
-        let ppo_mean = stat_of(&ppo, |x| x.return_mean);
-        let mut rows = Vec::new();
-        for m in METHODS {
-            let (ms, f) = res.eval(env, m, "none");
-            let mean = stat_of(&ms, |x| x.return_mean);
+fn table5(res: &Results<'_>) -> TableSection {
+    TableSection::build(
+        "table5",
+        "Table 5 — nominal performance and degradation relative to PPO".into(),
+        "No attack. Degradation = (R_method − R_ppo) / |R_ppo| of the mean returns (negative: \
+         worse than PPO)."
+            .into(),
+        &["Method", "nominal return", "nominal cost", "vs PPO"],
+        ENVS,
+        &names(&METHODS),
+        |env, m, records| {
+            let (ppo, _) = res.eval(env, "ppo", "none");
+            let ppo_mean = stat_of(&ppo, |x| x.return_mean);
+            let (mean, mean_cell) = metric_cell(res, (env, m, "none"), |x| x.return_mean, 2);
+            let (cost, cost_cell) = metric_cell(res, (env, m, "none"), |x| x.cost_mean, 3);
             let deg = match (mean, ppo_mean) {
                 (Some(a), Some(b)) => relative_pct(a.mean, b.mean),
                 _ => None,
             };
-            t5.push(json!({"env": env, "method": m, "nominal_return": mean,
-                "cost": stat_of(&ms, |x| x.cost_mean), "degradation_pct": deg}));
-            rows.push(vec![
+            records.push(json!({"env": env, "method": m, "nominal_return": mean,
+                "cost": cost, "degradation_pct": deg}));
+            vec![
                 m.to_owned(),
-                cell(mean, n, f, 2),
-                cell(stat_of(&ms, |x| x.cost_mean), n, f, 3),
+                mean_cell,
+                cost_cell,
                 deg.map_or("—".into(), |d| format!("{d:+.1} %")),
-            ]);
-        }
-        table(
-            &mut md,
-            &["Method", "nominal return", "nominal cost", "vs PPO"],
-            &rows,
-        );
-    }
-    tables.insert("table5".into(), Value::Array(t5));
+            ]
+        },
+    )
+}
 
-    // Table 6.
-    let _ = writeln!(
-        md,
-        "## Table 6 — compute cost, measured here\n\nOne training run each, single-threaded \
-         libtorch on this machine's CPU, {} / {} steps. The paper reports {PAPER_PPO_STEPS_PER_S} \
-         steps/s for PPO and {PAPER_RADAR_STEPS_PER_S} for RADAR on an RTX 3090 (RADAR \
-         {PAPER_RADAR_TIME_RATIO}× PPO's time).\n",
-        p.steps_lane, p.steps_grid
-    );
-    let mut t6 = Vec::new();
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let (ppo, _) = res.train(env, "ppo");
-        let ppo_wall = Stat::of(&ppo.iter().map(|x| x.wall_seconds).collect::<Vec<_>>());
-        let mut rows = Vec::new();
-        for m in METHODS {
+fn table6(res: &Results<'_>) -> TableSection {
+    let p = &res.plan.profile;
+    let n = p.seeds.len();
+    TableSection::build(
+        "table6",
+        "Table 6 — compute cost, measured here".into(),
+        format!(
+            "One training run each, single-threaded libtorch on this machine's CPU, {} / {} \
+             steps. The paper reports {PAPER_PPO_STEPS_PER_S} steps/s for PPO and \
+             {PAPER_RADAR_STEPS_PER_S} for RADAR on an RTX 3090 (RADAR \
+             {PAPER_RADAR_TIME_RATIO}× PPO's time).",
+            p.steps_lane, p.steps_grid
+        ),
+        &[
+            "Method",
+            "wall time (s)",
+            "peak memory (MiB)",
+            "steps/s",
+            "time vs PPO",
+        ],
+        ENVS,
+        &names(&METHODS),
+        |env, m, records| {
+            let of = |ts: &[TrainMetrics], f: fn(&TrainMetrics) -> f64| {
+                Stat::of(&ts.iter().map(f).collect::<Vec<_>>())
+            };
+            let (ppo, _) = res.train(env, "ppo");
+            let ppo_wall = of(&ppo, |x| x.wall_seconds);
             let (ts, f) = res.train(env, m);
-            let wall = Stat::of(&ts.iter().map(|x| x.wall_seconds).collect::<Vec<_>>());
-            let mem = Stat::of(
-                &ts.iter()
-                    .map(|x| x.peak_rss_bytes / 1_048_576.0)
-                    .collect::<Vec<_>>(),
-            );
-            let sps = Stat::of(&ts.iter().map(|x| x.steps_per_second).collect::<Vec<_>>());
+            let wall = of(&ts, |x| x.wall_seconds);
+            let mem = of(&ts, |x| x.peak_rss_bytes / 1_048_576.0);
+            let sps = of(&ts, |x| x.steps_per_second);
             let ratio = match (wall, ppo_wall) {
                 (Some(a), Some(b)) if b.mean > 0.0 => Some(a.mean / b.mean),
                 _ => None,
             };
-            t6.push(json!({"env": env, "method": m, "wall_seconds": wall,
+            records.push(json!({"env": env, "method": m, "wall_seconds": wall,
                 "peak_rss_mib": mem, "steps_per_second": sps, "time_vs_ppo": ratio}));
-            rows.push(vec![
+            vec![
                 m.to_owned(),
                 cell(wall, n, f, 1),
                 cell(mem, n, f, 0),
                 cell(sps, n, f, 0),
                 ratio.map_or("—".into(), |r| format!("{r:.2}×")),
-            ]);
-        }
-        table(
-            &mut md,
-            &[
-                "Method",
-                "wall time (s)",
-                "peak memory (MiB)",
-                "steps/s",
-                "time vs PPO",
-            ],
-            &rows,
-        );
-    }
-    tables.insert("table6".into(), Value::Array(t6));
+            ]
+        },
+    )
+}
 
-    // Robustness overview.
+fn returns_under_attack(res: &Results<'_>) -> TableSection {
+    let n = res.seeds().len();
     let lstm_main = format!("lstm-L{MAIN_CORR_LEN}");
-    let _ = writeln!(
-        md,
-        "## Returns under attack\n\nMean return, and in brackets the worst-case (minimum) \
-         episode return, under no attack, per-step `pgd`, and a fresh `lstm` adversary with \
-         L = {MAIN_CORR_LEN}.\n"
-    );
-    let mut rob = Vec::new();
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let mut rows = Vec::new();
-        for m in METHODS {
+    TableSection::build(
+        "returns_under_attack",
+        "Returns under attack".into(),
+        format!(
+            "Mean return, and in brackets the worst-case (minimum) episode return, under no \
+             attack, per-step `pgd`, and a fresh `lstm` adversary with L = {MAIN_CORR_LEN}."
+        ),
+        &["Method", "none", "pgd", &format!("lstm L={MAIN_CORR_LEN}")],
+        ENVS,
+        &names(&METHODS),
+        |env, m, records| {
             let mut row = vec![m.to_owned()];
             for tag in ["none", "pgd", lstm_main.as_str()] {
                 let (ms, f) = res.eval(env, m, tag);
                 let mean = stat_of(&ms, |x| x.return_mean);
                 let worst = stat_of(&ms, |x| x.return_min);
-                rob.push(json!({"env": env, "method": m, "attack": tag,
+                records.push(json!({"env": env, "method": m, "attack": tag,
                     "return_mean": mean, "worst_case_return": worst}));
                 row.push(match (mean, worst) {
                     (Some(a), Some(w)) => format!(
@@ -536,24 +718,88 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                     _ => cell(None, n, f, 2),
                 });
             }
-            rows.push(row);
-        }
-        table(
-            &mut md,
-            &["Method", "none", "pgd", &format!("lstm L={MAIN_CORR_LEN}")],
-            &rows,
-        );
-    }
-    tables.insert("returns_under_attack".into(), Value::Array(rob));
+            row
+        },
+    )
+}
 
-    // Figure 1: worst-case return vs ε.
-    let _ = writeln!(
-        md,
-        "## Figure 1 — worst-case return vs ε\n\nMinimum episode return under `{}` at each \
-         bound (ε = 0: no attack), mean ± 1 std over seeds.\n",
-        p.sweep_attack
-    );
-    let mut fig1 = Vec::new();
+fn corr_len_sweep(res: &Results<'_>) -> TableSection {
+    let p = &res.plan.profile;
+    let mut ls = p.corr_lens.clone();
+    if !ls.contains(&MAIN_CORR_LEN) {
+        ls.push(MAIN_CORR_LEN);
+        ls.sort_unstable();
+    }
+    let mut columns = vec!["Method".to_owned()];
+    columns.extend(ls.iter().map(|l| format!("L = {l}")));
+    let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
+    TableSection::build(
+        "corr_len_sweep",
+        "Correlation-length sweep".into(),
+        "Worst-case return under a fresh `lstm` adversary with correlation length L.".into(),
+        &columns,
+        p.corr_len_envs.iter().map(String::as_str),
+        &names(&METHODS),
+        |env, m, records| {
+            let mut row = vec![m.to_owned()];
+            for l in &ls {
+                let (w, c) = metric_cell(res, (env, m, &format!("lstm-L{l}")), |x| x.return_min, 2);
+                records
+                    .push(json!({"env": env, "method": m, "corr_len": l, "worst_case_return": w}));
+                row.push(c);
+            }
+            row
+        },
+    )
+}
+
+fn ablations(res: &Results<'_>) -> TableSection {
+    let p = &res.plan.profile;
+    let lstm_main = format!("lstm-L{MAIN_CORR_LEN}");
+    let mut variants = vec!["radar".to_owned(), "radar_step".to_owned()];
+    for s in &p.beta_schedules {
+        variants.push(format!("radar@beta-{}", s.replace(':', "")));
+    }
+    for &d in &p.d_scales {
+        variants.push(format!("radar@d{}", fmt_eps(d)));
+    }
+    TableSection::build(
+        "ablations",
+        "Ablations of RADAR".into(),
+        format!(
+            "RADAR-step (per-step `pgd` adversary in training), β schedules and threshold \
+             scaling; nominal return and the `lstm` L = {MAIN_CORR_LEN} evaluation."
+        ),
+        &[
+            "Variant",
+            "nominal return",
+            "worst-case return (lstm)",
+            "episodic violation rate",
+            "per-step violation rate",
+        ],
+        ENVS,
+        &variants,
+        |env, v, records| {
+            let (nom, nom_cell) = metric_cell(res, (env, v, "none"), |x| x.return_mean, 2);
+            let attacked = (env, v, lstm_main.as_str());
+            let (worst, worst_cell) = metric_cell(res, attacked, |x| x.return_min, 2);
+            let (epi, epi_cell) = metric_cell(res, attacked, |x| x.episodic_violation_rate, 3);
+            let (step, step_cell) = metric_cell(res, attacked, |x| x.per_step_violation_rate, 4);
+            records.push(json!({"env": env, "variant": v,
+                "nominal_return": nom,
+                "worst_case_return": worst,
+                "per_step_violation_rate": step,
+                "episodic_violation_rate": epi}));
+            vec![v.to_owned(), nom_cell, worst_cell, epi_cell, step_cell]
+        },
+    )
+}
+
+/// Figure 1: worst-case return vs ε.
+fn figure1(res: &Results<'_>) -> FigureSection {
+    let p = &res.plan.profile;
+    let mut records = Vec::new();
+    let mut blocks = Vec::new();
     for env in ENVS {
         let mut series = Vec::new();
         for m in METHODS {
@@ -569,7 +815,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                 let (ms, _) = res.eval(env, m, &tag);
                 if let Some(s) = stat_of(&ms, |x| x.return_min) {
                     pts.push((e, s.mean, s.std));
-                    fig1.push(
+                    records.push(
                         json!({"env": env, "method": m, "epsilon": e, "worst_case_return": s}),
                     );
                 }
@@ -581,32 +827,34 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                 });
             }
         }
-        let file = format!("fig1_{env}.png");
-        xy_chart(
-            &dir.join(&file),
-            &format!("Figure 1 — {}: worst-case return vs ε", env_title(env)),
-            "ε",
-            "worst-case episode return",
-            &series,
-            true,
-        )?;
-        let _ = writeln!(md, "![Figure 1, {}]({file})\n", env_title(env));
+        blocks.push(Block::Chart(Chart {
+            file: format!("fig1_{env}.png"),
+            title: format!("Figure 1 — {}: worst-case return vs ε", env_title(env)),
+            x_label: "ε".into(),
+            y_label: "worst-case episode return".into(),
+            series,
+            alt: format!("Figure 1, {}", env_title(env)),
+        }));
     }
-    tables.insert("figure1".into(), Value::Array(fig1));
+    FigureSection {
+        key: "figure1",
+        title: "Figure 1 — worst-case return vs ε".into(),
+        intro: format!(
+            "Minimum episode return under `{}` at each bound (ε = 0: no attack), mean ± 1 std \
+             over seeds.",
+            p.sweep_attack
+        ),
+        blocks,
+        records,
+    }
+}
 
-    // Figure 2: Pareto fronts.
-    let _ = writeln!(
-        md,
-        "## Figure 2 — worst-case return vs per-step violation rate\n\nUnder the `lstm` \
-         adversary with L = {MAIN_CORR_LEN}: RADAR and RSRL with the threshold d × {{{}}}, and \
-         RARL; mean over seeds.\n",
-        std::iter::once(1.0)
-            .chain(p.d_scales.iter().copied())
-            .map(fmt_eps)
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    let mut fig2 = Vec::new();
+/// Figure 2: Pareto fronts.
+fn figure2(res: &Results<'_>) -> FigureSection {
+    let p = &res.plan.profile;
+    let lstm_main = format!("lstm-L{MAIN_CORR_LEN}");
+    let mut records = Vec::new();
+    let mut blocks = Vec::new();
     for env in ENVS {
         let mut series = Vec::new();
         for method in ["radar", "rsrl", "rarl"] {
@@ -624,7 +872,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                     stat_of(&ms, |x| x.return_min),
                 ) {
                     pts.push((x.mean, y.mean, 0.0));
-                    fig2.push(json!({"env": env, "method": method, "d_scale": d,
+                    records.push(json!({"env": env, "method": method, "d_scale": d,
                         "per_step_violation_rate": x, "worst_case_return": y}));
                 }
             }
@@ -636,30 +884,39 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
                 });
             }
         }
-        let file = format!("fig2_{env}.png");
-        xy_chart(
-            &dir.join(&file),
-            &format!("Figure 2 — {}: Pareto front", env_title(env)),
-            "per-step violation rate",
-            "worst-case episode return",
-            &series,
-            true,
-        )?;
-        let _ = writeln!(md, "![Figure 2, {}]({file})\n", env_title(env));
+        blocks.push(Block::Chart(Chart {
+            file: format!("fig2_{env}.png"),
+            title: format!("Figure 2 — {}: Pareto front", env_title(env)),
+            x_label: "per-step violation rate".into(),
+            y_label: "worst-case episode return".into(),
+            series,
+            alt: format!("Figure 2, {}", env_title(env)),
+        }));
     }
-    tables.insert("figure2".into(), Value::Array(fig2));
+    FigureSection {
+        key: "figure2",
+        title: "Figure 2 — worst-case return vs per-step violation rate".into(),
+        intro: format!(
+            "Under the `lstm` adversary with L = {MAIN_CORR_LEN}: RADAR and RSRL with the \
+             threshold d × {{{}}}, and RARL; mean over seeds.",
+            std::iter::once(1.0)
+                .chain(p.d_scales.iter().copied())
+                .map(fmt_eps)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        blocks,
+        records,
+    }
+}
 
-    // Figure 3: lateral displacement over one episode.
-    let _ = writeln!(
-        md,
-        "## Figure 3 — lateral displacement under a correlation-length-{MAIN_CORR_LEN} attack\n\n\
-         Lane keeping, one evaluation episode (seed {}) of each policy of training seed {} \
-         under its own fresh `lstm` adversary (L = {MAIN_CORR_LEN}).\n",
-        super::plan::eval_seed(p.seeds.first().copied().unwrap_or(1)),
-        p.seeds.first().copied().unwrap_or(1)
-    );
+/// Figure 3: lateral displacement over one episode.
+fn figure3(dir: &Path, res: &Results<'_>) -> FigureSection {
+    let p = &res.plan.profile;
+    let lstm_main = format!("lstm-L{MAIN_CORR_LEN}");
     let mut series = Vec::new();
-    let mut fig3 = Vec::new();
+    let mut records = Vec::new();
+    let mut blocks = Vec::new();
     if let Some(&s0) = p.seeds.first() {
         for m in super::plan::FIG3_METHODS {
             let id = format!("eval/lane_keeping/{m}/s{s0}/{lstm_main}");
@@ -669,175 +926,52 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
             let path = dir.join("runs").join(&id).join("trace.csv");
             match read_trace(&path, "e_y_m") {
                 Ok(pts) => {
-                    fig3.push(json!({"method": m, "run": id, "steps": pts.len()}));
+                    records.push(json!({"method": m, "run": id, "steps": pts.len()}));
                     series.push(Series {
                         name: m.to_owned(),
                         points: pts.into_iter().map(|(x, y)| (x, y, 0.0)).collect(),
                     });
                 }
-                Err(e) => {
-                    let _ = writeln!(md, "- `{m}`: no trace ({e:#})");
-                }
+                Err(e) => blocks.push(Block::Note(format!("`{m}`: no trace ({e:#})"))),
             }
         }
     }
-    xy_chart(
-        &dir.join("fig3_lane_keeping.png"),
-        &format!("Figure 3 — lateral displacement e_y, lstm attack L = {MAIN_CORR_LEN}"),
-        "step",
-        "e_y (m)",
-        &series,
-        true,
-    )?;
-    let _ = writeln!(md, "![Figure 3](fig3_lane_keeping.png)\n");
-    tables.insert("figure3".into(), Value::Array(fig3));
-
-    learning_curves(dir, &res, &mut md, &mut tables)?;
-
-    // Correlation-length sweep.
-    let _ = writeln!(
-        md,
-        "## Correlation-length sweep\n\nWorst-case return under a fresh `lstm` adversary with \
-         correlation length L.\n"
-    );
-    let mut lsweep = Vec::new();
-    for env in &p.corr_len_envs {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let mut header = vec!["Method".to_owned()];
-        let mut ls = p.corr_lens.clone();
-        if !ls.contains(&MAIN_CORR_LEN) {
-            ls.push(MAIN_CORR_LEN);
-            ls.sort_unstable();
-        }
-        header.extend(ls.iter().map(|l| format!("L = {l}")));
-        let mut rows = Vec::new();
-        for m in METHODS {
-            let mut row = vec![m.to_owned()];
-            for l in &ls {
-                let (ms, f) = res.eval(env, m, &format!("lstm-L{l}"));
-                let w = stat_of(&ms, |x| x.return_min);
-                lsweep
-                    .push(json!({"env": env, "method": m, "corr_len": l, "worst_case_return": w}));
-                row.push(cell(w, n, f, 2));
-            }
-            rows.push(row);
-        }
-        let h: Vec<&str> = header.iter().map(String::as_str).collect();
-        table(&mut md, &h, &rows);
+    blocks.push(Block::Chart(Chart {
+        file: "fig3_lane_keeping.png".into(),
+        title: format!("Figure 3 — lateral displacement e_y, lstm attack L = {MAIN_CORR_LEN}"),
+        x_label: "step".into(),
+        y_label: "e_y (m)".into(),
+        series,
+        alt: "Figure 3".into(),
+    }));
+    FigureSection {
+        key: "figure3",
+        title: format!(
+            "Figure 3 — lateral displacement under a correlation-length-{MAIN_CORR_LEN} attack"
+        ),
+        intro: format!(
+            "Lane keeping, one evaluation episode (seed {}) of each policy of training seed {} \
+             under its own fresh `lstm` adversary (L = {MAIN_CORR_LEN}).",
+            super::plan::eval_seed(p.seeds.first().copied().unwrap_or(1)),
+            p.seeds.first().copied().unwrap_or(1)
+        ),
+        blocks,
+        records,
     }
-    tables.insert("corr_len_sweep".into(), Value::Array(lsweep));
-
-    // Ablations.
-    let _ = writeln!(
-        md,
-        "## Ablations of RADAR\n\nRADAR-step (per-step `pgd` adversary in training), β \
-         schedules and threshold scaling; nominal return and the `lstm` L = {MAIN_CORR_LEN} \
-         evaluation.\n"
-    );
-    let mut abl = Vec::new();
-    let mut ablation_variants = vec!["radar".to_owned(), "radar_step".to_owned()];
-    for s in &p.beta_schedules {
-        ablation_variants.push(format!("radar@beta-{}", s.replace(':', "")));
-    }
-    for &d in &p.d_scales {
-        ablation_variants.push(format!("radar@d{}", fmt_eps(d)));
-    }
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let mut rows = Vec::new();
-        for v in &ablation_variants {
-            let (nom, fn_) = res.eval(env, v, "none");
-            let (att, fa) = res.eval(env, v, &lstm_main);
-            abl.push(json!({"env": env, "variant": v,
-                "nominal_return": stat_of(&nom, |x| x.return_mean),
-                "worst_case_return": stat_of(&att, |x| x.return_min),
-                "per_step_violation_rate": stat_of(&att, |x| x.per_step_violation_rate),
-                "episodic_violation_rate": stat_of(&att, |x| x.episodic_violation_rate)}));
-            rows.push(vec![
-                v.clone(),
-                cell(stat_of(&nom, |x| x.return_mean), n, fn_, 2),
-                cell(stat_of(&att, |x| x.return_min), n, fa, 2),
-                cell(stat_of(&att, |x| x.episodic_violation_rate), n, fa, 3),
-                cell(stat_of(&att, |x| x.per_step_violation_rate), n, fa, 4),
-            ]);
-        }
-        table(
-            &mut md,
-            &[
-                "Variant",
-                "nominal return",
-                "worst-case return (lstm)",
-                "episodic violation rate",
-                "per-step violation rate",
-            ],
-            &rows,
-        );
-    }
-    tables.insert("ablations".into(), Value::Array(abl));
-
-    // Verdict.
-    let verdict = verdict(&res, n);
-    md.push_str(&verdict.0);
-    tables.insert("verdict".into(), Value::Array(verdict.1));
-
-    let _ = writeln!(
-        md,
-        "## Where our benchmarks differ from the paper's\n\n- Lane keeping: a dynamic bicycle \
-         model with actuator lag and a saturating tyre model (SPEC §1.1); the reward is kept \
-         positive (the paper uses −e_y²) so that ratios of returns mean something, which \
-         changes the scale of every return and of the relative figures above.\n- Voltage \
-         control: our own AC Newton–Raphson power flow with generator Q limits on the IEEE \
-         14-bus case, checked against pandapower solutions; 69 daily load profiles with \
-         held-out evaluation days (SPEC §1.2).\n- Budgets: this profile's steps, seeds and \
-         episodes (above) against the paper's 2 M steps, 5 seeds and 100 episodes.\n- Hardware: \
-         CPU only (the paper: an RTX 3090), so Table 6 compares shapes (ratios), not absolute \
-         speeds.\n- The paper's per-cell table values are not available to this project; only \
-         its abstract's headline claims (and the compute figures quoted above) sit beside our \
-         numbers.\n"
-    );
-
-    let report = dir.join("report.md");
-    write_atomic(&report, md.as_bytes())?;
-
-    // results.json
-    let runs: Vec<Value> = plan
-        .runs
-        .iter()
-        .map(|r| {
-            let st = res.status.get(r.id.as_str());
-            let (status, reason, commit) = match st {
-                Some(Status::Done(rec)) => ("done", String::new(), rec.commit.clone()),
-                Some(Status::Failed(rec)) => ("failed", rec.reason.clone(), rec.commit.clone()),
-                _ => ("pending", String::new(), String::new()),
-            };
-            let metrics = match r.stage {
-                Stage::Eval => res
-                    .evals
-                    .get(r.id.as_str())
-                    .map_or(Value::Null, |m| json!(m)),
-                Stage::Train => res
-                    .trains
-                    .get(r.id.as_str())
-                    .map_or(Value::Null, |m| json!(m)),
-            };
-            json!({"id": r.id, "stage": r.stage, "env": r.env, "variant": r.variant.name,
-                "method": r.variant.method, "seed": r.seed, "eval": r.eval, "status": status,
-                "reason": reason, "commit": commit, "commands": r.commands, "metrics": metrics})
-        })
-        .collect();
-    let results = json!({
-        "format": "radar-reproduce-results-v1",
-        "profile": p,
-        "commits": commits,
-        "counts": {"planned": plan.runs.len(), "done": done, "failed": failed.len(), "pending": pending},
-        "tables": tables,
-        "runs": runs,
-    });
-    write_json(&dir.join("results.json"), &results)?;
-    Ok(report)
 }
 
-/// Column `column` of a trace CSV (header `step,...`) against its step.
+const DIFFERENCES: &str = "## Where our benchmarks differ from the paper's\n\n- Lane keeping: a \
+    dynamic bicycle model with actuator lag and a saturating tyre model (SPEC §1.1); the reward \
+    is kept positive (the paper uses −e_y²) so that ratios of returns mean something, which \
+    changes the scale of every return and of the relative figures above.\n- Voltage control: \
+    our own AC Newton–Raphson power flow with generator Q limits on the IEEE 14-bus case, \
+    checked against pandapower solutions; 69 daily load profiles with held-out evaluation days \
+    (SPEC §1.2).\n- Budgets: this profile's steps, seeds and episodes (above) against the \
+    paper's 2 M steps, 5 seeds and 100 episodes.\n- Hardware: CPU only (the paper: an RTX \
+    3090), so Table 6 compares shapes (ratios), not absolute speeds.\n- The paper's per-cell \
+    table values are not available to this project; only its abstract's headline claims (and \
+    the compute figures quoted above) sit beside our numbers.\n\n";
+
 /// The learning curves of Appendix Figure A.1, one figure per benchmark and quantity: what
 /// each training run's `training.csv` holds per update, against the training step.
 const LEARNING_CURVES: [(&str, &str, &str); 4] = [
@@ -893,30 +1027,16 @@ fn mean_curve(
 /// Appendix Figure A.1 and its companions: per benchmark, the victim's return and cost, β and
 /// the adversary's reward against the training step for every method (mean over seeds), so a
 /// collapse or an adversary that stops learning is visible.
-fn learning_curves(
-    dir: &Path,
-    res: &Results,
-    md: &mut String,
-    tables: &mut serde_json::Map<String, Value>,
-) -> anyhow::Result<()> {
-    let _ = writeln!(
-        md,
-        "## Figure A.1 — learning curves\n\nPer update of every method's training run \
-         (`training.csv`), mean over the seeds at each training step: the victim's episode \
-         return on its training rollouts (under its training adversary or attack; no point \
-         for an update in which no episode ended), its episode cost Ĵc (the mean over the \
-         episodes that ended, else the per-step cost rate × the horizon), the Lagrange \
-         multiplier β, and the adversary's mean reward per decision (−r + κc summed over its \
-         L steps; the paper's Figure A.1).\n"
-    );
-    let mut listed = Vec::new();
+fn learning_curves(dir: &Path, res: &Results) -> FigureSection {
+    let mut records = Vec::new();
+    let mut blocks = Vec::new();
     for env in ENVS {
         for (column, label, key) in LEARNING_CURVES {
             let mut series = Vec::new();
             for m in METHODS {
                 match mean_curve(dir, res, env, m, column) {
                     Ok(Some((points, seeds))) => {
-                        listed.push(json!({"env": env, "method": m, "column": column,
+                        records.push(json!({"env": env, "method": m, "column": column,
                             "seeds": seeds, "updates": points.len()}));
                         series.push(Series {
                             name: m.to_owned(),
@@ -925,30 +1045,42 @@ fn learning_curves(
                     }
                     Ok(None) => {}
                     // A missing or damaged training.csv costs its curve, not the report.
-                    Err(e) => {
-                        let _ = writeln!(md, "- `{m}`, {}: no {key} curve ({e:#})", env_title(env));
-                    }
+                    Err(e) => blocks.push(Block::Note(format!(
+                        "`{m}`, {}: no {key} curve ({e:#})",
+                        env_title(env)
+                    ))),
                 }
             }
             if series.is_empty() {
                 continue;
             }
-            let file = format!("figA1_{env}_{key}.png");
-            xy_chart(
-                &dir.join(&file),
-                &format!("Figure A.1 — {}: {label}", env_title(env)),
-                "training step",
-                label,
-                &series,
-                true,
-            )?;
-            let _ = writeln!(md, "![Figure A.1, {}, {label}]({file})\n", env_title(env));
+            blocks.push(Block::Chart(Chart {
+                file: format!("figA1_{env}_{key}.png"),
+                title: format!("Figure A.1 — {}: {label}", env_title(env)),
+                x_label: "training step".into(),
+                y_label: label.into(),
+                series,
+                alt: format!("Figure A.1, {}, {label}", env_title(env)),
+            }));
         }
     }
-    tables.insert("figureA1".into(), Value::Array(listed));
-    Ok(())
+    FigureSection {
+        key: "figureA1",
+        title: "Figure A.1 — learning curves".into(),
+        intro: "Per update of every method's training run (`training.csv`), mean over the seeds \
+                at each training step: the victim's episode return on its training rollouts \
+                (under its training adversary or attack; no point for an update in which no \
+                episode ended), its episode cost Ĵc (the mean over the episodes that ended, else \
+                the per-step cost rate × the horizon), the Lagrange multiplier β, and the \
+                adversary's mean reward per decision (−r + κc summed over its L steps; the \
+                paper's Figure A.1)."
+            .into(),
+        blocks,
+        records,
+    }
 }
 
+/// Column `column` of a trace CSV (header `step,...`) against its step.
 fn read_trace(path: &Path, column: &str) -> anyhow::Result<Vec<(f64, f64)>> {
     read_columns(path, "step", column)
 }
@@ -1158,6 +1290,37 @@ mod tests {
             episodic_violation_rate: 0.0,
             per_step_violation_rate: 0.0,
         }
+    }
+
+    /// A table section renders its Markdown and its `results.json` records from the same
+    /// data: one group per benchmark, one row per name, the records under the section's key.
+    #[test]
+    fn a_table_section_renders_markdown_and_json_from_one_build() {
+        let rows = names(&["a", "b"]);
+        let section = TableSection::build(
+            "t",
+            "Title".into(),
+            "Text.".into(),
+            &["Name", "x"],
+            ENVS,
+            &rows,
+            |env, name, records| {
+                records.push(json!({"env": env, "name": name}));
+                vec![name.to_owned(), format!("{}", env.len())]
+            },
+        );
+        let mut md = String::new();
+        let mut tables = serde_json::Map::new();
+        section.render(&mut md, &mut tables);
+        assert_eq!(
+            md,
+            "## Title\n\nText.\n\n### Lane keeping\n\n| Name | x |\n|---|---|\n| a | 12 |\n\
+             | b | 12 |\n\n### Voltage control (IEEE 14-bus)\n\n| Name | x |\n|---|---|\n\
+             | a | 15 |\n| b | 15 |\n\n"
+        );
+        let records = tables["t"].as_array().expect("an array");
+        assert_eq!(records.len(), 4);
+        assert_eq!(records[3], json!({"env": "voltage_control", "name": "b"}));
     }
 
     /// Table 4's strongest time-correlated attack is the minimum over every one evaluated —
