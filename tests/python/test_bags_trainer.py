@@ -4,9 +4,10 @@ Trains a tiny PPO-Lagrangian run for three updates with `--record --record-every
 decodes every message with rosbags' AnyReader (types from the MCAP schemas) and with
 mcap_ros2, and checks one radar_msgs/msg/TrainingStats per update with the trainer's own
 numbers (training.csv), and the recorded episodes (one per update, then the final
-evaluation) on the live graph's topics: per-topic counts agree with the steps, every
-(episode, step) once, sim-time stamps, /clock monotonic, and the evaluation episode's return
-is summary.json's.
+evaluation) on the live graph's topics, the safety monitor's /radar/safety/status included:
+per-topic counts agree with the steps, every (episode, step) once, sim-time stamps, /clock
+monotonic, the monitor's running cost sums the states' costs, and the evaluation episode's
+return is summary.json's.
 
 Self-contained apart from `cargo_artifacts`, which builds the `radar` binary with the workspace.
 """
@@ -29,8 +30,11 @@ HORIZON = 200  # lane keeping's episode length
 UPDATES = 3
 STEP_TOPICS = [
     "/radar/sensor/raw", "/radar/sensor/attacked", "/radar/attack/sensor", "/radar/cmd/raw",
-    "/radar/cmd/attacked", "/radar/attack/actuator", "/radar/state", "/clock",
+    "/radar/cmd/attacked", "/radar/attack/actuator", "/radar/state", "/radar/safety/status",
+    "/clock",
 ]
+# Stamped after the step (the sim's state and the monitor's verdict on it).
+AFTER_STEP = {"/radar/state", "/radar/safety/status"}
 
 
 def _run(cmd: list[str]) -> str:
@@ -113,7 +117,7 @@ def test_training_bag_holds_the_episodes_on_the_graph_topics(trained: tuple[Path
             stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
             assert stamp == t, (topic, m.episode, m.step)
             # Sim time: the observation of step k of episode e before the step, the state after.
-            n = m.episode * HORIZON + m.step + (1 if topic == "/radar/state" else 0)
+            n = m.episode * HORIZON + m.step + (1 if topic in AFTER_STEP else 0)
             assert abs(t - n * dt_ns) <= 1, (topic, m.episode, m.step, t)
     clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in by_topic["/clock"]]
     assert clocks == sorted(clocks) and clocks[0] > 0 and len(set(clocks)) == len(clocks)
@@ -131,3 +135,12 @@ def test_training_bag_holds_the_episodes_on_the_graph_topics(trained: tuple[Path
     cmds = {(m.episode, m.step): m for _, m in by_topic["/radar/cmd/raw"]}
     attacked = {(m.episode, m.step): m for _, m in by_topic["/radar/cmd/attacked"]}
     assert all(list(cmds[k].values) == list(attacked[k].values) for k in cmds), "nominal: no actuator attack"
+    # The safety monitor's verdict on every state: its running cost is the states' sum.
+    status = {(m.episode, m.step): m for _, m in by_topic["/radar/safety/status"]}
+    for s in summaries:
+        running = 0.0
+        for k in range(HORIZON):
+            running += states[(s.episode, k)].cost
+            assert math.isclose(status[(s.episode, k)].cumulative_cost, running, rel_tol=1e-12, abs_tol=1e-12)
+        last = status[(s.episode, HORIZON - 1)]
+        assert last.cumulative_cost == s.cost and last.violated == s.violated

@@ -87,6 +87,7 @@ pub use spec::{
 pub use tensor::{ShapeMismatch, Tensor, TensorMap};
 pub use write::{
     SavedPolicy, json_bytes, linear_policy, safetensors_bytes, save, save_linear_test_policy,
+    write_atomic,
 };
 
 #[cfg(test)]

@@ -40,7 +40,7 @@ pub fn json_bytes(meta: &PolicyMeta) -> Result<Vec<u8>, PolicyError> {
 
 /// Writes `bytes` to `path` through a sibling temporary file and a rename, so readers never
 /// see a half-written file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PolicyError> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PolicyError> {
     let err = |source| PolicyError::Write {
         path: path.to_path_buf(),
         source,

@@ -1,6 +1,6 @@
-//! Records the commit the `radar` binary was built from (RADAR_COMMIT), so every policy and
-//! report it writes can name it. "unknown" outside a git checkout; a "-dirty" suffix when the
-//! work tree had uncommitted changes.
+//! Records the commit the trainer (and the `radar` binary, which takes it from here) was built
+//! from (RADAR_COMMIT), so every policy and report they write can name it. "unknown" outside a
+//! git checkout; a "-dirty" suffix when the work tree had uncommitted changes.
 
 use std::process::Command;
 
@@ -12,8 +12,8 @@ fn git(args: &[&str]) -> Option<String> {
 }
 
 fn main() {
-    println!("cargo:rerun-if-changed=.git/HEAD");
-    println!("cargo:rerun-if-changed=.git/index");
+    println!("cargo:rerun-if-changed=../../.git/HEAD");
+    println!("cargo:rerun-if-changed=../../.git/index");
     let commit = git(&["rev-parse", "--short=12", "HEAD"]).unwrap_or_else(|| "unknown".into());
     let dirty =
         git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
