@@ -61,6 +61,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
     let mut node = NodeOptions::new("radar_record")
         .args(["radar"])
         .handle_signals(true)
+        .parameter_services(false)
         .build()
         .context("starting the DDS participant")?;
     let options = LiveRecorder::options(Duration::from_secs_f64(a.max_chunk_age));

@@ -253,6 +253,7 @@ fn play(a: &ReplayArgs) -> anyhow::Result<()> {
     let mut node = NodeOptions::new("radar_replay")
         .args(["radar"])
         .handle_signals(true)
+        .parameter_services(false)
         .build()
         .context("starting the DDS participant")?;
     let mut skipped: BTreeMap<String, String> = BTreeMap::new();

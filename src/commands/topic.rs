@@ -43,6 +43,7 @@ fn node(name: &str) -> anyhow::Result<Node> {
     NodeOptions::new(name)
         .args(["radar"])
         .handle_signals(true)
+        .parameter_services(false)
         .build()
         .context("starting the DDS participant")
 }

@@ -18,7 +18,7 @@ pub const EXIT_POLICY: u8 = 30;
 pub const EXIT_STARTUP: u8 = 31;
 
 /// Parameters of the `policy` node.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
     /// Path of `policy.json` (required).

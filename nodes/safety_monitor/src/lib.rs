@@ -17,7 +17,7 @@ pub use radar_stages::monitor::Monitor;
 pub const EXIT_CONFIG: u8 = 40;
 
 /// Parameters of the `safety_monitor` node.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
     /// Benchmark (for the cost threshold d).

@@ -28,7 +28,7 @@ pub const EXIT_LOCKSTEP_TIMEOUT: u8 = 11;
 pub const EXIT_STARTUP: u8 = 12;
 
 /// Parameters of the `sim` node.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
     /// Benchmark: `lane_keeping` or `voltage_control`.

@@ -43,7 +43,7 @@ pub const EXIT_ATTACK: u8 = 20;
 pub const EXIT_STARTUP: u8 = 21;
 
 /// Parameters of both attack nodes.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
     /// Benchmark: `lane_keeping` or `voltage_control`.

@@ -521,6 +521,7 @@ fn launch_inner(
         .namespace("/radar")
         .args(["radar-launch"])
         .env(vars)
+        .parameter_services(false)
         .handle_signals(opts.handle_signals)
         .build()
         .map_err(|e| LaunchError::Io(e.to_string()))?;

@@ -11,7 +11,8 @@
 //!   cargo run -p radar-node-runtime --example echo_node -- --ros-args -p gain:=2.0 -r __node:=echo2
 //! ```
 //!
-//! Parameters: `gain` (float, default -1.0, |gain| ≤ 1e6), `max_messages` (int, default 0 =
+//! Parameters: `gain` (float, default -1.0, |gain| ≤ 1e6; settable at run time with
+//! `ros2 param set`), `max_messages` (int, default 0 =
 //! unlimited: exit 0 after answering that many observations), `publish_clock` (bool, default
 //! false: also publish each observation's stamp on `/clock`), and the runtime's `use_sim_time`
 //! (then the Perturbation is stamped with the latest `/clock` instead of the observation's
@@ -23,9 +24,10 @@ use std::time::Duration;
 use radar_msgs::rosgraph_msgs::Clock;
 use radar_msgs::std_msgs::Header;
 use radar_msgs::{Command, Perturbation, topics};
+use radar_node_runtime::params::ParamValue;
 use radar_node_runtime::{NodeOptions, RuntimeError, WaitOutcome, run};
 
-#[derive(Debug, serde::Deserialize)]
+#[derive(Debug, serde::Deserialize, serde::Serialize)]
 #[serde(default, deny_unknown_fields)]
 struct EchoParams {
     gain: f64,
@@ -51,7 +53,16 @@ impl radar_params::Validate for EchoParams {
 
 fn main() -> ExitCode {
     run(NodeOptions::new("echo").namespace("/radar"), |node| {
-        let params: EchoParams = node.params()?;
+        let mut params: EchoParams = node.params()?;
+        // `ros2 param set /radar/echo gain 2.0` while it runs.
+        node.allow_parameter_updates(&[("gain", ParamValue::Double(params.gain))], |_, value| {
+            match value {
+                ParamValue::Double(g) if g.is_finite() && g.abs() <= 1e6 => Ok(()),
+                other => Err(format!(
+                    "gain must be a finite float with |gain| <= 1e6, not {other}"
+                )),
+            }
+        });
         let observations = node.subscription(topics::SENSOR_ATTACKED)?;
         let commands = node.publisher(topics::CMD_RAW)?;
         let perturbations = node.publisher(topics::ATTACK_ACTUATOR)?;
@@ -74,6 +85,12 @@ fn main() -> ExitCode {
             match node.wait(Duration::from_millis(500))? {
                 WaitOutcome::Shutdown => break,
                 WaitOutcome::Timeout | WaitOutcome::Ready => {}
+            }
+            for (name, value) in node.take_parameter_updates() {
+                if let ("gain", ParamValue::Double(g)) = (name.as_str(), value) {
+                    log::info!("gain {} -> {g}", params.gain);
+                    params.gain = g;
+                }
             }
             while let Some(obs) = observations.take() {
                 let value = params.gain * obs.values.first().copied().unwrap_or(0.0);

@@ -24,7 +24,10 @@
 //! * **Discovery info**: `ros_discovery_info` is published (ros2-client), so `ros2 node list`
 //!   sees the node; matched endpoints are counted ([`Publisher::subscription_count`],
 //!   [`Publisher::wait_for_subscriptions`]) and QoS incompatibilities logged with the topic.
-//!   Parameter services are not offered.
+//! * **Parameter services** as rclcpp serves them (`ros2 param list/get/describe/set`, with
+//!   rmw_cyclonedds's request header) and `/parameter_events`: the node's whole parameter
+//!   struct is declared read-only, and the keys a node allows ([`Node::allow_parameter_updates`])
+//!   can be set at run time, each request checked by the node.
 //!
 //! ```no_run
 //! use std::time::Duration;
@@ -58,6 +61,7 @@ mod graph;
 pub mod logging;
 pub mod names;
 mod node;
+mod param_server;
 pub mod params;
 pub mod qos;
 pub mod shutdown;

@@ -22,7 +22,7 @@ use crate::env::{DdsEnv, DiscoveryRange};
 use crate::error::RuntimeError;
 use crate::logging::{self, LogConfig};
 use crate::names::{self, NodeIdentity};
-use crate::params::NodeParams;
+use crate::params::{NodeParams, ParamValue};
 use crate::shutdown;
 
 const WAKER: Token = Token(usize::MAX);
@@ -41,6 +41,7 @@ pub struct NodeOptions {
     argv: Option<Vec<String>>,
     env: Option<Vec<(String, String)>>,
     handle_signals: bool,
+    parameter_services: bool,
 }
 
 impl NodeOptions {
@@ -53,13 +54,14 @@ impl NodeOptions {
             argv: None,
             env: None,
             handle_signals: true,
+            parameter_services: true,
         }
     }
 
     /// A node called `name` on the loopback interface of DDS domain `domain`
     /// (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), with no command-line arguments, that
-    /// leaves the process's signals alone: tests and tools that run nodes inside a process
-    /// that is not a node.
+    /// leaves the process's signals alone and serves no parameters: tests and tools that run
+    /// nodes inside a process that is not a node.
     pub fn loopback(name: &str, domain: &str) -> Self {
         Self::new(name)
             .args([name])
@@ -68,6 +70,7 @@ impl NodeOptions {
                 ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
             ])
             .handle_signals(false)
+            .parameter_services(false)
     }
 
     /// The built-in namespace (default `/`; RADAR's nodes use `/radar`).
@@ -110,6 +113,14 @@ impl NodeOptions {
     #[must_use]
     pub fn handle_signals(mut self, on: bool) -> Self {
         self.handle_signals = on;
+        self
+    }
+
+    /// Whether the node serves ROS 2's parameter services and `/parameter_events` (default
+    /// on; command-line tools that only listen may turn them off).
+    #[must_use]
+    pub fn parameter_services(mut self, on: bool) -> Self {
+        self.parameter_services = on;
         self
     }
 
@@ -177,6 +188,9 @@ pub struct Node {
     // before its context.
     graph: crate::graph::Graph,
     clock: Option<SimClock>,
+    /// The parameter services' thread (stopped before the ROS node goes).
+    _param_services: Option<crate::param_server::Services>,
+    param_store: Arc<crate::param_server::Store>,
     ros: ros2_client::Node,
     context: Context,
     id: u64,
@@ -303,9 +317,25 @@ impl Node {
         if rosout {
             logging::attach_rosout(id, ros.logging_handle());
         }
+        let param_store = Arc::new(crate::param_server::Store::new(&fqn, waker.clone()));
+        param_store.declare(vec![(
+            "use_sim_time".to_owned(),
+            crate::params::ParamValue::Bool(use_sim_time),
+        )]);
+        let mut ros = ros;
+        let param_services = if options.parameter_services {
+            Some(
+                crate::param_server::Services::start(&mut ros, &context, param_store.clone())
+                    .map_err(RuntimeError::Dds)?,
+            )
+        } else {
+            None
+        };
         let mut node = Self {
             graph,
             clock: None,
+            _param_services: param_services,
+            param_store,
             ros,
             context,
             id,
@@ -387,9 +417,35 @@ impl Node {
         &self.params
     }
 
-    /// The parameters read into `T` and validated ([`NodeParams::parse`]).
-    pub fn params<T: DeserializeOwned + radar_params::Validate>(&self) -> Result<T, RuntimeError> {
-        Ok(self.params.parse()?)
+    /// The parameters read into `T` and validated ([`NodeParams::parse`]). Every key of `T`
+    /// is then declared with its effective value (defaults included), read-only, so
+    /// `ros2 param list/get/describe` show the node's whole configuration.
+    pub fn params<T>(&self) -> Result<T, RuntimeError>
+    where
+        T: DeserializeOwned + serde::Serialize + radar_params::Validate,
+    {
+        let parsed: T = self.params.parse()?;
+        match serde_yaml::to_value(&parsed) {
+            Ok(v) => self.param_store.declare(crate::param_server::flatten(&v)),
+            Err(e) => log::warn!("cannot declare the node's parameters: {e}"),
+        }
+        Ok(parsed)
+    }
+
+    /// Lets `ros2 param set` change `keys` while the node runs, each declared with the given
+    /// value and type. `check(name, value)` runs on every request: `Err(reason)` refuses it
+    /// and the reason is the client's answer. Accepted values are queued for
+    /// [`Node::take_parameter_updates`] and wake [`Node::wait`].
+    pub fn allow_parameter_updates<F>(&self, keys: &[(&str, ParamValue)], check: F)
+    where
+        F: Fn(&str, &ParamValue) -> Result<(), String> + Send + Sync + 'static,
+    {
+        self.param_store.allow(keys, Box::new(check));
+    }
+
+    /// The run-time parameter updates accepted since the last call, in order.
+    pub fn take_parameter_updates(&self) -> Vec<(String, ParamValue)> {
+        self.param_store.take_updates()
     }
 
     /// True when `use_sim_time` is set: [`Node::now`] follows `/clock`.
