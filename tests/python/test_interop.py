@@ -285,3 +285,50 @@ def test_usage_errors_exit_2_and_name_the_culprit(start_node, args, env, needle)
         node.stop()
     assert rc == 2, node.output()
     assert needle in node.output()
+
+
+def _best_effort_writer(peer, topic, data_type):
+    from cyclonedds.core import Policy, Qos
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.topic import Topic
+
+    qos = Qos(
+        Policy.Reliability.BestEffort,
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(5),
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    )
+    tp = Topic(peer.participant, topic, data_type)
+    w = DataWriter(peer.participant, tp, qos)
+    peer._keep.append((tp, w))
+    return w
+
+
+@pytest.mark.parametrize("override", [True, False])
+def test_qos_overrides_let_a_reliable_reader_take_a_best_effort_sensor(start_node, peer, override):
+    """rclcpp's `qos_overrides./topic.subscription.reliability` is honoured: a REP 2003
+    (best-effort) sensor writer is only matched once the node's reader is best effort too."""
+    args = ["--ros-args", "-p", "qos_overrides./radar/sensor/attacked.subscription.reliability:=best_effort"]
+    node = start_node(*(args if override else []))
+    node.wait_for_line("ready on domain")
+    writer = _best_effort_writer(peer, OBS_TOPIC, msg.Observation)
+    reader = peer.reader(CMD_TOPIC, msg.Command)
+    if override:
+        raw = exchange(writer, reader, observation(first=0.5), "a Command for a best-effort Observation")
+        assert msg.Command.deserialize(raw[0]).values == [-0.5]
+        assert "overridden" in node.output()
+    else:
+        import time
+
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            writer.write(observation(first=0.5))
+            time.sleep(0.1)
+        assert take_raw(reader) == [], "a reliable reader must not match a best-effort writer"
+
+
+def test_a_misspelled_qos_override_is_a_usage_error(start_node):
+    node = start_node("--ros-args", "-p", "qos_overrides./radar/cmd/raw.publisher.reliability:=sometimes")
+    assert node.proc.wait(timeout=20) == 2
+    out = node.output()
+    assert "qos_overrides./radar/cmd/raw.publisher.reliability" in out and "sometimes" in out, out

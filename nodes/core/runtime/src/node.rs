@@ -206,6 +206,7 @@ pub struct Node {
     next_token: usize,
     topics: HashMap<String, (&'static str, rustdds::Topic)>,
     malformed: Arc<AtomicU64>,
+    qos_overrides: Vec<crate::qos::QosOverride>,
 }
 
 impl std::fmt::Debug for Node {
@@ -281,6 +282,7 @@ impl Node {
         let fqn = identity.fully_qualified_name();
         let params = NodeParams::resolve(&args.params, &fqn)?;
         let use_sim_time = params.use_sim_time()?;
+        let qos_overrides = crate::qos::overrides(&params)?;
         if options.handle_signals {
             shutdown::install_signal_handlers().map_err(RuntimeError::Other)?;
             shutdown::watch_parent_pipe();
@@ -318,10 +320,18 @@ impl Node {
             logging::attach_rosout(id, ros.logging_handle());
         }
         let param_store = Arc::new(crate::param_server::Store::new(&fqn, waker.clone()));
-        param_store.declare(vec![(
+        let mut declared = vec![(
             "use_sim_time".to_owned(),
             crate::params::ParamValue::Bool(use_sim_time),
-        )]);
+        )];
+        declared.extend(
+            params
+                .values()
+                .iter()
+                .filter(|(k, _)| k.starts_with("qos_overrides."))
+                .map(|(k, p)| (k.clone(), p.value.clone())),
+        );
+        param_store.declare(declared);
         let mut ros = ros;
         let param_services = if options.parameter_services {
             Some(
@@ -354,6 +364,7 @@ impl Node {
             next_token: 0,
             topics: HashMap::new(),
             malformed: Arc::new(AtomicU64::new(0)),
+            qos_overrides,
         };
         if use_sim_time {
             let subscription =
@@ -482,6 +493,16 @@ impl Node {
         )?)
     }
 
+    /// `qos` after the node's `qos_overrides` for `endpoint` on `resolved` (logged when one
+    /// applies).
+    fn overridden(&self, resolved: &str, endpoint: crate::qos::Endpoint, qos: Qos) -> Qos {
+        let q = crate::qos::apply(&self.qos_overrides, resolved, endpoint, qos);
+        if q != qos {
+            log::info!("{resolved}: {endpoint:?} QoS {qos:?} overridden to {q:?} (qos_overrides)");
+        }
+        q
+    }
+
     fn dds_topic<M: RosMessage>(
         &mut self,
         resolved: &str,
@@ -526,6 +547,7 @@ impl Node {
         qos: Qos,
     ) -> Result<Publisher<M>, RuntimeError> {
         let resolved = self.resolve_topic_name(topic)?;
+        let qos = self.overridden(&resolved, crate::qos::Endpoint::Publisher, qos);
         let dds_topic = self.dds_topic::<M>(&resolved, qos)?;
         let inner = self
             .ros
@@ -568,6 +590,7 @@ impl Node {
         wakes: bool,
     ) -> Result<Subscription<M>, RuntimeError> {
         let resolved = self.resolve_topic_name(topic)?;
+        let qos = self.overridden(&resolved, crate::qos::Endpoint::Subscription, qos);
         let dds_topic = self.dds_topic::<M>(&resolved, qos)?;
         let mut inner = self
             .ros

@@ -658,26 +658,11 @@ impl NodeParams {
     /// Reads the parameters into `T` and validates it (unknown keys, types and ranges are
     /// errors naming the key and where it was set); keys not set take `T`'s defaults.
     pub fn parse<T: DeserializeOwned + radar_params::Validate>(&self) -> Result<T, ParamsError> {
-        // rclcpp-style files: `qos_overrides.<topic>.…` entries are accepted (not applied yet:
-        // each node's QoS is its topics'), and unknown keys of shared sections are other
+        // rclcpp-style files: `qos_overrides.<topic>.…` entries are the runtime's (applied to
+        // the endpoints, see `qos::overrides`), and unknown keys of shared sections are other
         // nodes' parameters.
         let mut own = self.clone();
-        let overrides: Vec<String> = own
-            .values
-            .keys()
-            .filter(|k| k.starts_with("qos_overrides."))
-            .cloned()
-            .collect();
-        if !overrides.is_empty() {
-            log::warn!(
-                "{}: qos_overrides are accepted but not applied ({}); the node keeps its topics' QoS",
-                self.fqn,
-                overrides.join(", ")
-            );
-            for k in &overrides {
-                own.values.remove(k);
-            }
-        }
+        own.values.retain(|k, _| !k.starts_with("qos_overrides."));
         for _ in 0..=own.values.len() {
             match own.parse_once::<T>() {
                 Err(ParamsError::Invalid {
