@@ -52,6 +52,10 @@ pub struct LaunchArgs {
     /// Also write the metrics as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Run the graph in this ROS 2 namespace (e.g. /car1: nodes /car1/sim…, topics
+    /// /car1/state…, clock /car1/clock), so several graphs share one domain.
+    #[arg(long, value_name = "NS")]
+    namespace: Option<String>,
 }
 
 /// What `--attack` names.
@@ -115,6 +119,7 @@ pub fn run(a: &LaunchArgs) -> anyhow::Result<()> {
     opts.bin_dir = a.bin_dir.clone();
     opts.timeout = Duration::from_secs(a.timeout);
     opts.record = a.record.clone();
+    opts.namespace = a.namespace.clone();
     // SIGINT / SIGTERM (Ctrl-C, timeout, Slurm, systemd) stop the nodes and finish the bag;
     // the nodes also stop on their own if this process is killed outright.
     opts.handle_signals = true;

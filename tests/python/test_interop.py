@@ -164,11 +164,13 @@ def test_ros_args_rename_remap_and_set_parameters(start_node, peer, tmp_path):
         "--ros-args",
         "-r", "__ns:=/t",
         "-r", "__node:=echo2",
-        "-r", "/radar/cmd/raw:=/t/cmd",
+        # The graph topics move with the namespace (/radar/sensor/attacked is read as
+        # /t/sensor/attacked); a relative rule names the moved command topic.
+        "-r", "cmd/raw:=/t/cmd",
         "--params-file", str(params),
     )
     node.wait_for_line("ready on domain")
-    writer = peer.writer(OBS_TOPIC, msg.Observation)
+    writer = peer.writer("rt/t/sensor/attacked", msg.Observation)
     reader = peer.reader("rt/t/cmd", msg.Command)
     raw = exchange(writer, reader, observation(first=2.0), "a Command on the remapped /t/cmd")
     assert msg.Command.deserialize(raw[0]).values == [5.0]

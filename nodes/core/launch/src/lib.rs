@@ -99,6 +99,10 @@ pub struct LaunchOptions {
     /// nodes (TERM, then KILL after a grace period), finishes the bag and returns
     /// [`LaunchError::Interrupted`]. Off for library callers that own the process's signals.
     pub handle_signals: bool,
+    /// Run the graph in this namespace (`/car1`: nodes `/car1/sim`, …, topics `/car1/state`,
+    /// …, the sim's clock on `/car1/clock`), so several graphs share one domain; `None` = the
+    /// default `/radar`.
+    pub namespace: Option<String>,
 }
 
 impl LaunchOptions {
@@ -120,6 +124,7 @@ impl LaunchOptions {
             timeout: Duration::from_secs(600),
             record: None,
             handle_signals: false,
+            namespace: None,
         }
     }
 }
@@ -352,8 +357,28 @@ pub fn node_args(opts: &LaunchOptions) -> BTreeMap<&'static str, Vec<String>> {
     let mut mon = envs();
     mon.extend(p("attack", q(kind)));
     mon.extend(p("seed", opts.seed.to_string()));
+    if let Some(ns) = &opts.namespace {
+        mon.extend(p("watched_node", q(&format!("{ns}/sim"))));
+    }
     m.insert("safety_monitor", mon);
+    for args in m.values_mut() {
+        args.extend(namespace_args(opts));
+    }
     m
+}
+
+/// The remap rules that move a node into the launch's namespace: `__ns` (the graph's topics
+/// are relative to it) and the sim's clock beside them.
+fn namespace_args(opts: &LaunchOptions) -> Vec<String> {
+    match &opts.namespace {
+        Some(ns) => vec![
+            "-r".into(),
+            format!("__ns:={ns}"),
+            "-r".into(),
+            format!("/clock:={ns}/clock"),
+        ],
+        None => Vec::new(),
+    }
 }
 
 fn bin_dir(opts: &LaunchOptions) -> Result<PathBuf, LaunchError> {
@@ -517,9 +542,18 @@ fn launch_inner(
         ("ROS_DOMAIN_ID", domain.as_str()),
         ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
     ];
+    if let Some(ns) = &opts.namespace {
+        radar_node_runtime::names::validate_namespace(ns)
+            .map_err(|e| LaunchError::Input(format!("--namespace {ns}: {e}")))?;
+    }
+    let mut launcher_args = vec!["radar-launch".to_owned()];
+    if opts.namespace.is_some() {
+        launcher_args.push("--ros-args".into());
+        launcher_args.extend(namespace_args(opts));
+    }
     let mut node: Node = NodeOptions::new("launch")
         .namespace("/radar")
-        .args(["radar-launch"])
+        .args(launcher_args)
         .env(vars)
         .parameter_services(false)
         .handle_signals(opts.handle_signals)

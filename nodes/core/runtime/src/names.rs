@@ -446,6 +446,24 @@ pub fn remap_node_identity(
     NodeIdentity::new(new_name, new_namespace)
 }
 
+/// A topic of the node's built-in namespace as a name relative to the node's namespace:
+/// RADAR's graph topics are declared under `/radar` (`/radar/state`), and a node built in
+/// `/radar` creates them relative (`state`), so `-r __ns:=/car1` moves the node and all its
+/// graph topics (`/car1/state`) as rclcpp's relative names move. Other names (`/clock`,
+/// `/rosout`, a remapped target) and nodes built in `/` keep their names.
+pub fn graph_relative<'a>(built_in_namespace: &str, topic: &'a str) -> &'a str {
+    if built_in_namespace == "/" {
+        return topic;
+    }
+    match topic
+        .strip_prefix(built_in_namespace)
+        .and_then(|rest| rest.strip_prefix('/'))
+    {
+        Some(rest) if !rest.is_empty() => rest,
+        _ => topic,
+    }
+}
+
 /// Expands `topic` for `node` and applies the first matching topic rule; returns the fully
 /// qualified name DDS will use (without the `rt` prefix). `original_node_name` is the name
 /// before `__node` remapping (what `node:` prefixes match).
@@ -572,6 +590,25 @@ mod tests {
         ] {
             assert!(RemapRule::parse(bad).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn graph_topics_are_relative_to_the_nodes_namespace() {
+        assert_eq!(graph_relative("/radar", "/radar/state"), "state");
+        assert_eq!(
+            graph_relative("/radar", "/radar/attack/sensor"),
+            "attack/sensor"
+        );
+        assert_eq!(graph_relative("/radar", "/clock"), "/clock");
+        assert_eq!(graph_relative("/radar", "/radarx/state"), "/radarx/state");
+        assert_eq!(graph_relative("/radar", "/radar"), "/radar");
+        assert_eq!(graph_relative("/", "/radar/state"), "/radar/state");
+        let moved = id("sim", "/car1");
+        assert_eq!(
+            resolve_topic_name(&[], &moved, "sim", graph_relative("/radar", "/radar/state"))
+                .unwrap(),
+            "/car1/state"
+        );
     }
 
     #[test]

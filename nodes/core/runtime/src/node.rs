@@ -196,6 +196,8 @@ pub struct Node {
     id: u64,
     identity: NodeIdentity,
     original_name: String,
+    /// The built-in namespace (before `__ns`): its topics are relative to the node's.
+    original_namespace: String,
     args: RosArgs,
     params: NodeParams,
     env: DdsEnv,
@@ -351,6 +353,7 @@ impl Node {
             id,
             identity,
             original_name: options.name,
+            original_namespace: options.namespace,
             args,
             params,
             env,
@@ -482,14 +485,16 @@ impl Node {
         }
     }
 
-    /// The fully qualified DDS-side name of `topic` for this node: expanded (`~`, `{node}`,
-    /// relative names) and remapped by `-r` rules.
+    /// The fully qualified DDS-side name of `topic` for this node: a topic of the node's
+    /// built-in namespace taken relative to its namespace ([`names::graph_relative`]: a graph
+    /// node moved with `__ns:=/car1` publishes `/radar/state` as `/car1/state`), expanded
+    /// (`~`, `{node}`, relative names) and remapped by `-r` rules.
     pub fn resolve_topic_name(&self, topic: &str) -> Result<String, RuntimeError> {
         Ok(names::resolve_topic_name(
             &self.args.remaps,
             &self.identity,
             &self.original_name,
-            topic,
+            names::graph_relative(&self.original_namespace, topic),
         )?)
     }
 

@@ -226,6 +226,13 @@ fn names_parameters_and_stop() {
     );
     assert_eq!(n.resolve_topic_name("~/x").unwrap(), "/other/renamed/x");
     assert_eq!(n.resolve_topic_name("rel").unwrap(), "/other/rel");
+    // The graph's topics (declared under the built-in /radar) move with the namespace; the
+    // global ones stay.
+    assert_eq!(
+        n.resolve_topic_name("/radar/sensor/raw").unwrap(),
+        "/other/sensor/raw"
+    );
+    assert_eq!(n.resolve_topic_name("/clock").unwrap(), "/clock");
     assert!(n.ok());
     n.stop();
     assert!(!n.ok());
