@@ -2,21 +2,19 @@
 //! the sim's observations is named in a FAULT on `/radar/safety/status` within the stale
 //! timeout. The `radar-safety-monitor` binary over loopback DDS (domain 94); every wait bounded.
 
-use std::process::{Command as Process, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use radar_msgs::{Command, Observation, Perturbation, SafetyStatus, topics};
 use radar_node_runtime::NodeOptions;
+use radar_node_runtime::env::loopback_command;
 
 const DOMAIN: &str = "94";
 
 #[test]
 fn a_policy_that_stops_answering_is_named_stale() {
-    let mut monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
+    let mut monitor = loopback_command(env!("CARGO_BIN_EXE_radar-safety-monitor"), DOMAIN)
         .args(["--ros-args", "-p", "stale_timeout_s:=0.3"])
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

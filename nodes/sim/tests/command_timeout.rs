@@ -3,17 +3,18 @@
 //! command; and with `publish_clock:=false` it leaves `/clock` to another clock. The
 //! `radar-sim` binary over loopback DDS (domain 93); every wait bounded.
 
-use std::process::{Command as Process, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use radar_msgs::{Command, PlantState, topics};
 use radar_node_runtime::NodeOptions;
+use radar_node_runtime::env::loopback_command;
 
 const DOMAIN: &str = "93";
 
 #[test]
 fn a_silent_controller_gets_the_fallback_not_its_last_command() {
-    let mut sim = Process::new(env!("CARGO_BIN_EXE_radar-sim"))
+    let mut sim = loopback_command(env!("CARGO_BIN_EXE_radar-sim"), DOMAIN)
         .args([
             "--ros-args",
             "-p",
@@ -25,9 +26,6 @@ fn a_silent_controller_gets_the_fallback_not_its_last_command() {
             "-p",
             "publish_clock:=false",
         ])
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

@@ -4,11 +4,12 @@
 //! front) writes for the same options. Every wait is bounded.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use radar_msgs::{TrainingStats, topics};
 use radar_node_runtime::NodeOptions;
+use radar_node_runtime::env::loopback_command;
 use radar_trainer_node::{Outcome, Params};
 
 const DOMAIN: &str = "81";
@@ -40,7 +41,7 @@ fn the_trainer_node_publishes_every_update_and_writes_what_the_library_writes() 
     let stats = listener
         .subscription(topics::TRAINING_STATS)
         .expect("subscription");
-    let mut trainer = Command::new(env!("CARGO_BIN_EXE_radar-trainer"))
+    let mut trainer = loopback_command(env!("CARGO_BIN_EXE_radar-trainer"), DOMAIN)
         .args([
             "--ros-args",
             "-p",
@@ -62,9 +63,6 @@ fn the_trainer_node_publishes_every_update_and_writes_what_the_library_writes() 
         ])
         .arg("-p")
         .arg(format!("out:={}", node_out.display()))
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
         .stdin(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -156,10 +154,8 @@ fn the_trainer_node_publishes_every_update_and_writes_what_the_library_writes() 
 
 #[test]
 fn a_trainer_without_a_run_directory_is_a_usage_error_naming_the_parameter() {
-    let out = Command::new(env!("CARGO_BIN_EXE_radar-trainer"))
+    let out = loopback_command(env!("CARGO_BIN_EXE_radar-trainer"), DOMAIN)
         .args(["--ros-args", "-p", "method:=ppo"])
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .stdin(Stdio::null())
         .output()
         .expect("runs");

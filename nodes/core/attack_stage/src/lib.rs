@@ -28,6 +28,7 @@
 use std::time::Duration;
 
 use radar_adversary_runtime::{AdversaryState, LearnedAdversary};
+use radar_attacks::params::OrDefault;
 use radar_attacks::{Attack, AttackKind, AttackSpec, Context, Norm, Target};
 use radar_envs::{AnyEnv, Env, EnvRng, EnvSpec};
 use radar_msgs::topics::Topic;
@@ -53,10 +54,12 @@ pub struct Params {
     /// Attack kind: `none`, `random`, `bias`, `ou`, or a saved learned adversary `lstm` / `mlp`
     /// (`adversary_dir`).
     pub kind: String,
-    /// `sensor` or `actuator`; `""` = the benchmark's SPEC default (learned: from the file).
+    /// `sensor` or `actuator`; `default` (or `""`) = the benchmark's SPEC default (learned:
+    /// from the file).
     pub target: String,
-    /// Bound ε in the target's units; negative = the SPEC default (learned: from the file).
-    pub epsilon: f64,
+    /// Bound ε in the target's units, or `default` (a negative number too) = the SPEC default
+    /// (learned: from the file). `params/attacks/*.yaml` write it so.
+    pub epsilon: OrDefault<f64>,
     /// `box` or `l2` (learned: from the file).
     pub norm: String,
     /// Correlation length L (steps) (learned: from the file).
@@ -79,8 +82,8 @@ impl Default for Params {
             env: "lane_keeping".into(),
             env_params: String::new(),
             kind: "none".into(),
-            target: String::new(),
-            epsilon: -1.0,
+            target: "default".into(),
+            epsilon: OrDefault::default(),
             norm: "box".into(),
             corr_len: 1,
             seed: 0,
@@ -94,11 +97,13 @@ impl Default for Params {
 
 impl Validate for Params {
     fn validate(&self) -> Result<(), Violation> {
-        if !self.epsilon.is_finite() {
+        if let OrDefault::Value(e) = self.epsilon
+            && !e.is_finite()
+        {
             return Err(Violation {
                 path: "epsilon".into(),
-                value: self.epsilon.to_string(),
-                rule: "must be finite (negative = default)".into(),
+                value: e.to_string(),
+                rule: "must be finite, or `default`".into(),
             });
         }
         if self.corr_len == 0 {
@@ -132,15 +137,18 @@ impl Params {
         let kind: AttackKind = self.kind.parse().map_err(|e| format!("kind: {e}"))?;
         let mut spec = AttackSpec::defaults_for(env.kind, kind);
         match self.target.as_str() {
-            "" => {}
+            "" | "default" => {}
             "sensor" => spec.target = Target::Sensor,
             "actuator" => spec.target = Target::Actuator,
-            other => return Err(format!("target = `{other}`: expected sensor or actuator")),
+            other => {
+                return Err(format!(
+                    "target = `{other}`: expected sensor, actuator or default"
+                ));
+            }
         }
-        spec.epsilon = if self.epsilon < 0.0 {
-            radar_attacks::default_epsilon(env.kind, spec.target)
-        } else {
-            self.epsilon
+        spec.epsilon = match self.epsilon {
+            OrDefault::Value(e) if e >= 0.0 => e,
+            _ => radar_attacks::default_epsilon(env.kind, spec.target),
         };
         spec.norm = self
             .norm

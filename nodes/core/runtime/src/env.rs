@@ -15,6 +15,20 @@
 
 use std::fmt;
 
+/// A command for a node process on the loopback interface of DDS domain `domain`
+/// (`ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, no `ROS_LOCALHOST_ONLY`): the
+/// child-process twin of `NodeOptions::loopback`, for tests and tools that start nodes.
+pub fn loopback_command(
+    program: impl AsRef<std::ffi::OsStr>,
+    domain: &str,
+) -> std::process::Command {
+    let mut cmd = std::process::Command::new(program);
+    cmd.env("ROS_DOMAIN_ID", domain)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("ROS_LOCALHOST_ONLY");
+    cmd
+}
+
 /// Largest `ROS_DOMAIN_ID` (DDS port arithmetic overflows beyond it).
 pub const MAX_DOMAIN_ID: u16 = 232;
 
