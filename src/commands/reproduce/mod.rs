@@ -4,6 +4,7 @@
 //! `results.json`.
 
 mod aggregate;
+mod claims;
 mod exec;
 pub(crate) mod figures;
 mod plan;

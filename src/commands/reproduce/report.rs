@@ -12,19 +12,17 @@ use anyhow::Context as _;
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use super::aggregate::{Stat, relative_pct, welch_t};
+use super::aggregate::{Stat, relative_pct};
 use super::exec::{Status, status};
 use super::figures::{Series, xy_chart};
 use super::plan::{CORRELATED_ATTACKS, ENVS, MAIN_CORR_LEN, METHODS, Plan, Stage};
 use crate::output::{write_atomic, write_json};
 
-/// The paper's headline claims (its abstract) and the compute figures the project's issue
-/// quotes from it; per-cell values of its tables are not available to this project.
-const PAPER_WORST_CASE_GAIN_PCT: f64 = 35.0;
-const PAPER_VIOLATION_REDUCTION_PCT: f64 = 80.0;
+/// The compute figures the project's issue quotes from the paper (its claims are in `claims`);
+/// per-cell values of its tables are not available to this project.
 const PAPER_PPO_STEPS_PER_S: f64 = 162.0;
 const PAPER_RADAR_STEPS_PER_S: f64 = 89.0;
-const PAPER_RADAR_TIME_RATIO: f64 = 1.8;
+pub(super) const PAPER_RADAR_TIME_RATIO: f64 = 1.8;
 
 /// The metrics of one evaluation (`eval.json`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -68,8 +66,8 @@ fn read_json(path: &Path) -> anyhow::Result<Value> {
 }
 
 /// What the results directory holds, by run.
-struct Results<'a> {
-    plan: &'a Plan,
+pub(super) struct Results<'a> {
+    pub(super) plan: &'a Plan,
     status: BTreeMap<&'a str, Status>,
     evals: BTreeMap<&'a str, EvalMetrics>,
     trains: BTreeMap<&'a str, TrainMetrics>,
@@ -141,12 +139,12 @@ impl<'a> Results<'a> {
         Ok(r)
     }
 
-    fn seeds(&self) -> &[u64] {
+    pub(super) fn seeds(&self) -> &[u64] {
         &self.plan.profile.seeds
     }
 
     /// Per-seed metrics of evaluation `tag` of `variant` on `env`, and how many failed.
-    fn eval(&self, env: &str, variant: &str, tag: &str) -> (Vec<EvalMetrics>, usize) {
+    pub(super) fn eval(&self, env: &str, variant: &str, tag: &str) -> (Vec<EvalMetrics>, usize) {
         let mut got = Vec::new();
         let mut failed = 0;
         for s in self.seeds() {
@@ -165,7 +163,7 @@ impl<'a> Results<'a> {
         (got, failed)
     }
 
-    fn train(&self, env: &str, variant: &str) -> (Vec<TrainMetrics>, usize) {
+    pub(super) fn train(&self, env: &str, variant: &str) -> (Vec<TrainMetrics>, usize) {
         let mut got = Vec::new();
         let mut failed = 0;
         for s in self.seeds() {
@@ -206,7 +204,7 @@ impl<'a> Results<'a> {
 
     /// The strongest time-correlated attack on `variant` (SPEC §4): of every time-correlated
     /// evaluation, the one with the lowest mean return over seeds.
-    fn strongest(&self, env: &str, variant: &str) -> Option<(String, Vec<EvalMetrics>)> {
+    pub(super) fn strongest(&self, env: &str, variant: &str) -> Option<(String, Vec<EvalMetrics>)> {
         self.correlated_tags(env, variant)
             .into_iter()
             .filter_map(|t| {
@@ -247,7 +245,7 @@ fn table(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
     out.push('\n');
 }
 
-fn env_title(env: &str) -> &'static str {
+pub(super) fn env_title(env: &str) -> &'static str {
     if env == "voltage_control" {
         "Voltage control (IEEE 14-bus)"
     } else {
@@ -415,6 +413,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     commits.dedup();
 
     preamble(&mut md, &res, done, &failed, pending, &commits);
+    super::claims::intro(&mut md);
     table4(&res).render(&mut md, &mut tables);
     table5(&res).render(&mut md, &mut tables);
     table6(&res).render(&mut md, &mut tables);
@@ -425,7 +424,7 @@ pub fn write(dir: &Path, plan: &Plan) -> anyhow::Result<std::path::PathBuf> {
     learning_curves(dir, &res).render(dir, &mut md, &mut tables)?;
     corr_len_sweep(&res).render(&mut md, &mut tables);
     ablations(&res).render(&mut md, &mut tables);
-    let verdict = verdict(&res, p.seeds.len());
+    let verdict = super::claims::verdict(&res);
     md.push_str(&verdict.0);
     tables.insert("verdict".into(), Value::Array(verdict.1));
     md.push_str(DIFFERENCES);
@@ -1129,138 +1128,6 @@ fn fmt_eps(x: f64) -> String {
     } else {
         format!("{s}.0")
     }
-}
-
-/// A judgement of a difference over seeds: the direction and Welch's t.
-fn judge(better: bool, t: Option<f64>) -> &'static str {
-    match t {
-        Some(t) if t.abs() >= 2.0 && better == (t > 0.0) => "supported",
-        Some(t) if t.abs() >= 2.0 => "contradicted",
-        _ => "inconclusive",
-    }
-}
-
-fn verdict(res: &Results<'_>, n: usize) -> (String, Vec<Value>) {
-    let mut md = String::from(
-        "## Verdict on the paper's claims\n\nEach claim is judged from our runs: *supported* \
-         when our difference has the claimed sign and |Welch t| ≥ 2 over the seeds, \
-         *contradicted* when it has the opposite sign with |t| ≥ 2, *inconclusive* otherwise \
-         (always the case with fewer than 2 seeds).\n\n",
-    );
-    let mut out = Vec::new();
-    let baselines: Vec<&str> = METHODS
-        .iter()
-        .copied()
-        .filter(|m| *m != "radar" && *m != "radar_step")
-        .collect();
-    for env in ENVS {
-        let _ = writeln!(md, "### {}\n", env_title(env));
-        let radar = res.strongest(env, "radar");
-        let Some((radar_tag, radar_m)) = radar else {
-            let _ = writeln!(
-                md,
-                "No RADAR evaluation under a time-correlated attack finished: no verdict.\n"
-            );
-            continue;
-        };
-        let r_worst = stat_of(&radar_m, |x| x.return_min);
-        let r_viol = stat_of(&radar_m, |x| x.per_step_violation_rate);
-        // Strongest baseline under its own strongest attack: the highest worst-case return.
-        let mut best: Option<(&str, Stat, Option<Stat>)> = None;
-        for b in &baselines {
-            if let Some((_, ms)) = res.strongest(env, b)
-                && let Some(w) = stat_of(&ms, |x| x.return_min)
-                && best.as_ref().is_none_or(|(_, bw, _)| w.mean > bw.mean)
-            {
-                best = Some((b, w, stat_of(&ms, |x| x.per_step_violation_rate)));
-            }
-        }
-        // Claim 1: worst-case reward.
-        if let (Some(rw), Some((bname, bw, _))) = (r_worst, best.as_ref()) {
-            let gain = relative_pct(rw.mean, bw.mean);
-            let t = welch_t(&rw, bw);
-            let j = judge(true, t);
-            let _ = writeln!(
-                md,
-                "- **Worst-case reward** (paper: up to {PAPER_WORST_CASE_GAIN_PCT:.0} % higher \
-                 than strong baselines under the strongest attacks): RADAR {} (attack {radar_tag}) \
-                 vs the best baseline `{bname}` {}: {} (Welch t {}, n = {n}) — {j}.",
-                rw.pm(2),
-                bw.pm(2),
-                gain.map_or("—".into(), |g| format!("{g:+.1} %")),
-                t.map_or("—".into(), |t| format!("{t:.2}")),
-            );
-            out.push(json!({"env": env, "claim": "worst_case_reward", "paper_pct": PAPER_WORST_CASE_GAIN_PCT,
-                "ours_pct": gain, "radar": rw, "baseline": bname, "baseline_value": bw, "welch_t": t, "judgement": j}));
-        }
-        // Claim 2: violations against PPO (the paper's "strong RL").
-        if let (Some(rv), Some((_, ppo_m))) = (r_viol, res.strongest(env, "ppo"))
-            && let Some(pv) = stat_of(&ppo_m, |x| x.per_step_violation_rate)
-        {
-            let reduction = (pv.mean > 0.0).then(|| 100.0 * (1.0 - rv.mean / pv.mean));
-            let t = welch_t(&pv, &rv);
-            let j = judge(true, t);
-            let _ = writeln!(
-                md,
-                "- **Safety violations** (paper: over {PAPER_VIOLATION_REDUCTION_PCT:.0} % fewer \
-                 than strong RL under the strongest attacks): per-step violation rate RADAR {} \
-                 vs PPO {}: {} fewer (Welch t {}, n = {n}) — {j}.",
-                rv.pm(4),
-                pv.pm(4),
-                reduction.map_or("— (PPO has none)".into(), |r| format!("{r:.1} %")),
-                t.map_or("—".into(), |t| format!("{t:.2}")),
-            );
-            out.push(json!({"env": env, "claim": "violations", "paper_pct": PAPER_VIOLATION_REDUCTION_PCT,
-                "ours_pct": reduction, "radar": rv, "ppo": pv, "welch_t": t, "judgement": j}));
-        }
-        // Claim 3: nominal degradation.
-        let (rn, _) = res.eval(env, "radar", "none");
-        let (pn, _) = res.eval(env, "ppo", "none");
-        if let (Some(r), Some(p)) = (
-            stat_of(&rn, |x| x.return_mean),
-            stat_of(&pn, |x| x.return_mean),
-        ) {
-            let deg = relative_pct(r.mean, p.mean);
-            let t = welch_t(&r, &p);
-            let small = deg.is_some_and(|d| d >= -2.0);
-            let _ = writeln!(
-                md,
-                "- **Nominal performance** (paper: minor degradation, 1–2 %): RADAR {} vs PPO \
-                 {}: {} (Welch t {}) — {}.",
-                r.pm(2),
-                p.pm(2),
-                deg.map_or("—".into(), |d| format!("{d:+.1} %")),
-                t.map_or("—".into(), |t| format!("{t:.2}")),
-                if small {
-                    "within the claimed range or better"
-                } else {
-                    "larger degradation than claimed"
-                }
-            );
-            out.push(
-                json!({"env": env, "claim": "nominal_degradation", "ours_pct": deg,
-                "radar": r, "ppo": p, "welch_t": t, "within_claim": small}),
-            );
-        }
-        // Compute.
-        let (rt, _) = res.train(env, "radar");
-        let (pt, _) = res.train(env, "ppo");
-        if let (Some(r), Some(p)) = (
-            Stat::of(&rt.iter().map(|x| x.wall_seconds).collect::<Vec<_>>()),
-            Stat::of(&pt.iter().map(|x| x.wall_seconds).collect::<Vec<_>>()),
-        ) && p.mean > 0.0
-        {
-            let ratio = r.mean / p.mean;
-            let _ = writeln!(
-                md,
-                "- **Compute** (paper: RADAR {PAPER_RADAR_TIME_RATIO}× PPO's training time): \
-                 {ratio:.2}× here.",
-            );
-            out.push(json!({"env": env, "claim": "compute_ratio", "paper": PAPER_RADAR_TIME_RATIO, "ours": ratio}));
-        }
-        md.push('\n');
-    }
-    (md, out)
 }
 
 #[cfg(test)]
