@@ -122,20 +122,10 @@ pub fn load_victim(path: &Path) -> anyhow::Result<(PathBuf, FrozenPolicy, EnvKin
         .parse()
         .with_context(|| format!("{}: env", json.display()))?;
     // Up front, before any work: a policy whose sizes do not fit its benchmark cannot act.
-    // (The action bounds' lengths are the policy's act_dim: the policy runtime checks that.)
     let spec = EnvParams::defaults(env).make(true).spec().clone();
-    for (field, have, want) in [
-        ("obs_dim", policy.obs_dim(), spec.obs_dim),
-        ("act_dim", policy.act_dim(), spec.act_dim),
-    ] {
-        if have != want {
-            bail!(
-                "{}: field `{field}` = {have}, but {env} has {want}: this policy does not fit the benchmark it names",
-                json.display(),
-                env = env.as_str()
-            );
-        }
-    }
+    policy
+        .check_fits(env.as_str(), spec.obs_dim, spec.act_dim)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
     Ok((json, policy, env))
 }
 

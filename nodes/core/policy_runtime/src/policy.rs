@@ -488,6 +488,31 @@ impl FrozenPolicy {
         }
     }
 
+    /// Whether this policy fits benchmark `env` with `obs_dim` observations and `act_dim`
+    /// actions; the error names the first field that does not (`env`, `obs_dim`, `act_dim`),
+    /// its value and the benchmark's. The one fit check of every tool that takes a policy for
+    /// a benchmark (the action bounds' lengths are checked at load: they are `act_dim`).
+    pub fn check_fits(&self, env: &str, obs_dim: usize, act_dim: usize) -> Result<(), String> {
+        let m = self.meta();
+        if m.env != env {
+            return Err(format!(
+                "field `env` = {}, but the benchmark is {env}: this policy is for another benchmark",
+                m.env
+            ));
+        }
+        for (field, have, want) in [
+            ("obs_dim", m.obs_dim, obs_dim),
+            ("act_dim", m.act_dim, act_dim),
+        ] {
+            if have != want {
+                return Err(format!(
+                    "field `{field}` = {have}, but {env} has {want}: this policy does not fit the benchmark it names"
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The centre of the action range: the deployed controller's default fallback.
     pub fn action_centre(&self) -> Vec<f64> {
         self.meta

@@ -707,3 +707,20 @@ fn act_fail_safe_writes_the_fallback_when_the_policy_cannot_act() {
         .expect("acts");
     assert!((0.95..=1.05).contains(&out[0]));
 }
+
+/// The one fit check names the first field that does not fit the benchmark.
+#[test]
+fn check_fits_names_the_first_field_that_does_not_fit() {
+    let p = tiny_policy();
+    let (env, od, ad) = (p.meta().env.clone(), p.obs_dim(), p.act_dim());
+    assert_eq!(p.check_fits(&env, od, ad), Ok(()));
+    let e = p.check_fits("voltage_control", od, ad).unwrap_err();
+    assert!(
+        e.contains("field `env`") && e.contains("voltage_control"),
+        "{e}"
+    );
+    let e = p.check_fits(&env, od + 1, ad).unwrap_err();
+    assert!(e.contains(&format!("field `obs_dim` = {od}")), "{e}");
+    let e = p.check_fits(&env, od, ad + 2).unwrap_err();
+    assert!(e.contains(&format!("field `act_dim` = {ad}")), "{e}");
+}

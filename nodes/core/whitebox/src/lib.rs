@@ -170,15 +170,9 @@ pub fn check_victim(
     victim: &radar_policy_runtime::FrozenPolicy,
     env: &radar_envs::EnvSpec,
 ) -> Result<(), WhiteBoxError> {
-    let meta = victim.meta();
-    if meta.env != env.kind.as_str() || meta.obs_dim != env.obs_dim || meta.act_dim != env.act_dim {
-        return Err(WhiteBoxError::Invalid(format!(
-            "the policy is for `{}` (obs_dim {}, act_dim {}) but the benchmark is `{}` \
-             (obs_dim {}, act_dim {})",
-            meta.env, meta.obs_dim, meta.act_dim, env.kind, env.obs_dim, env.act_dim
-        )));
-    }
-    Ok(())
+    victim
+        .check_fits(env.kind.as_str(), env.obs_dim, env.act_dim)
+        .map_err(WhiteBoxError::Invalid)
 }
 
 fn validate(spec: &AttackSpec) -> Result<(), WhiteBoxError> {
