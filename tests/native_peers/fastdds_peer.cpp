@@ -12,6 +12,8 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
 
+#include <unistd.h>
+
 #include <memory>
 #include <string>
 
@@ -34,13 +36,20 @@ struct peer_type {
 namespace {
 
 // Loopback only: UDPv4 on 127.0.0.1 (no shared memory transport, which RustDDS lacks), and
-// unicast discovery to the well-known ports of participants 0..29 on 127.0.0.1.
+// unicast discovery to the well-known ports of participants 0..89 on 127.0.0.1.
+//
+// The participant id is taken from 60..89, away from the low ids RustDDS and Cyclone pick
+// first: with an automatic id, Fast DDS may move its metatraffic port when it is taken and
+// end up holding only the user-data port of a low id. A RustDDS participant that then gets
+// that id listens for user data on another port but still advertises the well-known one for
+// its writers (rustdds 0.15 DiscoveredWriterData::new), so their ACKNACKs never arrive.
 DomainParticipantQos participant_qos() {
     DomainParticipantQos q;
     q.name("radar_native_peer");
+    q.wire_protocol().participant_id = 60 + static_cast<int32_t>(getpid() % 30);
     auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
     udp->interfaceWhiteList.push_back("127.0.0.1");
-    udp->maxInitialPeersRange = 30;
+    udp->maxInitialPeersRange = 90;
     q.transport().use_builtin_transports = false;
     q.transport().user_transports.push_back(udp);
     eprosima::fastrtps::rtps::Locator_t peer;
