@@ -193,19 +193,21 @@ def test_echo_node_topics_are_read_by_the_native_peer(start_node, peer, impl):
 
 
 def test_sim_lockstep_with_the_native_peer_as_the_graph(tmp_path, start_node, peer, impl):
-    # The sim (one 1-step episode) starts once its observation and state have two readers
+    # The sim (episodes of one step) starts once its observation and state have two readers
     # each and its command a writer: the peer is all three, our own `radar topic echo` the
-    # second reader, and both decodings must agree exactly. (/clock is left to the echo node
-    # test: the sim waits for no reader of it, so one could match only after the step.)
+    # second reader, and both decodings must agree exactly. The peer answers episode 0 only:
+    # the sim then re-sends episode 1's observation until stopped, and its state is latched,
+    # so neither reader can miss what it compares however late its side of discovery is.
+    # (/clock is left to the echo node test: no reader of it is waited for.)
     params = tmp_path / "lane.yaml"
     params.write_text("/**:\n  ros__parameters:\n    episode:\n      horizon: 1\n      cost_threshold: 1.0\n")
     topics = [
-        ("/radar/sensor/raw", "radar_msgs/msg/Observation", RELIABLE),
-        ("/radar/state", "radar_msgs/msg/PlantState", RELIABLE),
+        ("/radar/sensor/raw", "radar_msgs/msg/Observation", RELIABLE, lambda m: (m["episode"], m["step"]) == (1, 0)),
+        ("/radar/state", "radar_msgs/msg/PlantState", STATE_QOS, lambda m: (m["episode"], m["step"]) == (0, 0)),
     ]
     radar = cargo_artifacts.executable("radar")
-    ours = [start_node("topic", "echo", t, "-n", "1", "--timeout", "30", binary=radar) for t, _, _ in topics]
-    theirs = [subscribe(peer, *t) for t in topics]
+    ours = [start_node("topic", "echo", t, "--timeout", "30", binary=radar) for t, _, _, _ in topics]
+    theirs = [subscribe(peer, t, ty, qos) for t, ty, qos, _ in topics]
     command = {
         "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "episode": 0, "step": 0,
         "names": ["steering_rad"], "values": [0.125], "attacked": True, "fallback": False,
@@ -213,20 +215,20 @@ def test_sim_lockstep_with_the_native_peer_as_the_graph(tmp_path, start_node, pe
     publish(peer, "/radar/cmd/attacked", "radar_msgs/msg/Command", command)
     sim = start_node(
         "--ros-args", "-p", "env:=lane_keeping", "-p", f"env_params:={params}", "-p", "seed:=5",
-        "-p", "obs_subscribers:=2", "-p", "state_subscribers:=2", "-p", "lockstep_timeout_s:=20",
+        "-p", "episodes:=2", "-p", "obs_subscribers:=2", "-p", "state_subscribers:=2",
+        "-p", "lockstep_timeout_s:=30",
         binary=cargo_artifacts.executable("radar-sim"),
     )
-    got = [first(p, f"{ty} on {t} read by the {impl} peer") for (t, ty, _), p in zip(topics, theirs)]
-    for (t, ty, _), p, g in zip(topics, ours, got):
-        assert first(p, f"{ty} on {t} read by radar topic echo") == g, t
+    got = [first(p, f"{ty} on {t} read by the {impl} peer", sel) for (t, ty, _, sel), p in zip(topics, theirs)]
+    for (t, ty, _, sel), p, g in zip(topics, ours, got):
+        assert first(p, f"{ty} on {t} read by radar topic echo", sel) == g, t
     obs, state = got
-    assert (obs["episode"], obs["step"], obs["env"], obs["attacked"]) == (0, 0, "lane_keeping", False)
+    assert (obs["env"], obs["attacked"]) == ("lane_keeping", False)
     assert len(obs["names"]) == len(obs["values"]) >= 2
-    # A state of step 0 exists only if the sim took the peer's command.
-    assert (state["episode"], state["step"], state["env"], state["truncated"]) == (0, 0, "lane_keeping", True)
+    # A state of episode 0 exists only if the sim took the peer's command.
+    assert (state["env"], state["truncated"]) == ("lane_keeping", True)
     assert state["header"]["stamp"] != {"sec": 0, "nanosec": 0}
-    sim.proc.wait(timeout=20)
-    assert sim.proc.returncode == 0, sim.output()
+    assert sim.stop() == 0, sim.output()
 
 
 # --- native peer -> node ------------------------------------------------------------------
