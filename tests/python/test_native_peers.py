@@ -174,6 +174,18 @@ FROM_ECHO_NODE = [
         and m["function"] != "" and m["line"] > 0 and m["stamp"]["sec"] > 1_600_000_000,
         select=lambda m: "answered episode 7 step 3" in m["msg"],
     ),
+    # The parameter services announce the node's declarations (kept for late transient-local
+    # readers): gain, a double of -1.0.
+    FromNode(
+        "/parameter_events",
+        "rcl_interfaces/msg/ParameterEvent",
+        LATCHED_1,
+        lambda m: any(
+            p["name"] == "gain" and p["value"]["type"] == 3 and p["value"]["double_value"] == -1.0
+            for p in m["new_parameters"]
+        ),
+        select=lambda m: m["node"] == "/radar/echo" and any(p["name"] == "gain" for p in m["new_parameters"]),
+    ),
 ]
 
 
