@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 8
   storage_identifier: "mcap"
   duration:
-    nanoseconds: 190015000
+    nanoseconds: 190020000
   starting_time:
     nanoseconds_since_epoch: 1700000000000000000
-  message_count: 320
+  message_count: 420
   topics_with_message_count:
     - topic_metadata:
         name: "/radar/sensor/raw"
@@ -85,6 +85,13 @@ rosbag2_bagfile_information:
         type_description_hash: ""
       message_count: 20
     - topic_metadata:
+        name: "/diagnostics"
+        type: "diagnostic_msgs/msg/DiagnosticArray"
+        serialization_format: "cdr"
+        offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        type_description_hash: ""
+      message_count: 20
+    - topic_metadata:
         name: "/radar/sample/time"
         type: "builtin_interfaces/msg/Time"
         serialization_format: "cdr"
@@ -119,6 +126,34 @@ rosbag2_bagfile_information:
         offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
         type_description_hash: ""
       message_count: 20
+    - topic_metadata:
+        name: "/radar/sample/key_value"
+        type: "diagnostic_msgs/msg/KeyValue"
+        serialization_format: "cdr"
+        offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        type_description_hash: ""
+      message_count: 20
+    - topic_metadata:
+        name: "/radar/sample/diagnostic_status"
+        type: "diagnostic_msgs/msg/DiagnosticStatus"
+        serialization_format: "cdr"
+        offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        type_description_hash: ""
+      message_count: 20
+    - topic_metadata:
+        name: "/radar/sample/ackermann_drive"
+        type: "ackermann_msgs/msg/AckermannDrive"
+        serialization_format: "cdr"
+        offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        type_description_hash: ""
+      message_count: 20
+    - topic_metadata:
+        name: "/radar/sample/ackermann_drive_stamped"
+        type: "ackermann_msgs/msg/AckermannDriveStamped"
+        serialization_format: "cdr"
+        offered_qos_profiles: "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        type_description_hash: ""
+      message_count: 20
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -128,7 +163,7 @@ rosbag2_bagfile_information:
       starting_time:
         nanoseconds_since_epoch: 1700000000000000000
       duration:
-        nanoseconds: 190015000
-      message_count: 320
+        nanoseconds: 190020000
+      message_count: 420
   custom_data: ~
   ros_distro: "jazzy"

@@ -8,7 +8,10 @@
 //! * [`msg`]: `Observation`, `Command`, `Perturbation`, `PlantState`, `SafetyStatus`,
 //!   `EpisodeSummary`, `TrainingStats`; plus the standard types they use,
 //!   [`builtin_interfaces::Time`], [`std_msgs::Header`], [`rosgraph_msgs::Clock`] and
-//!   [`std_msgs::Float64MultiArray`]. All are serde types and implement [`RosMessage`].
+//!   [`std_msgs::Float64MultiArray`]; and the standard types of the nodes' adapters to other
+//!   stacks, [`diagnostic_msgs::DiagnosticArray`] (on `/diagnostics`) and
+//!   [`ackermann_msgs::AckermannDriveStamped`]. All are serde types and implement
+//!   [`RosMessage`].
 //! * [`cdr`]: the plain XCDR1 encoding ROS 2 uses on the wire and in bags, byte-exact with
 //!   Fast-CDR and rosbags (checked against golden files rosbags made). Decoding never panics.
 //! * [`schema`]: the `ros2msg` schema text MCAP and rosbag2 store for each type.
@@ -37,8 +40,10 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod ackermann_msgs;
 pub mod builtin_interfaces;
 pub mod cdr;
+pub mod diagnostic_msgs;
 mod error;
 pub mod message;
 pub mod msg;
@@ -53,7 +58,7 @@ pub mod topics;
 mod proptests;
 
 pub use error::MsgError;
-pub use message::{ConstantDesc, FieldDesc, RosMessage, RosType};
+pub use message::{Byte, ConstantDesc, FieldDesc, RosMessage, RosType};
 pub use msg::{
     Command, EpisodeSummary, JudgedStep, Observation, Perturbation, PlantState, SafetyStatus,
     TrainingStats,

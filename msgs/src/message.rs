@@ -2,8 +2,8 @@
 
 use std::borrow::Cow;
 
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 use crate::MsgError;
 use crate::cdr::{CdrDecode, CdrEncode};
@@ -40,6 +40,51 @@ ros_primitive!(
     String => "string",
     &'static str => "string",
 );
+
+/// The `.msg` type `byte` (an IDL `octet`): one unsigned byte on the wire, like `uint8`, but
+/// a type of its own in definitions (`diagnostic_msgs/DiagnosticStatus.level`), so that the
+/// Rust field says `byte` as the `.msg` file does. A number in JSON.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+)]
+#[serde(transparent)]
+pub struct Byte(pub u8);
+
+impl RosType for Byte {
+    fn ros_type() -> Cow<'static, str> {
+        Cow::Borrowed("byte")
+    }
+}
+
+impl std::fmt::Display for Byte {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl CdrEncode for Byte {
+    fn encode(&self, writer: &mut crate::cdr::CdrWriter) {
+        self.0.encode(writer);
+    }
+}
+
+impl CdrDecode for Byte {
+    const MIN_SIZE: usize = 1;
+    fn decode(reader: &mut crate::cdr::CdrReader<'_>) -> Result<Self, MsgError> {
+        u8::decode(reader).map(Byte)
+    }
+}
+
+#[cfg(any(test, feature = "proptest"))]
+impl proptest::arbitrary::Arbitrary for Byte {
+    type Parameters = ();
+    type Strategy = proptest::strategy::Map<proptest::num::u8::Any, fn(u8) -> Byte>;
+
+    fn arbitrary_with((): ()) -> Self::Strategy {
+        use proptest::strategy::Strategy as _;
+        proptest::num::u8::ANY.prop_map(Byte)
+    }
+}
 
 impl<T: RosType> RosType for Vec<T> {
     fn ros_type() -> Cow<'static, str> {

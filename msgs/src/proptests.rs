@@ -3,7 +3,9 @@
 use proptest::collection::vec;
 use proptest::prelude::*;
 
+use crate::ackermann_msgs::{AckermannDrive, AckermannDriveStamped};
 use crate::builtin_interfaces::Time;
+use crate::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use crate::msg::*;
 use crate::registry;
 use crate::rosgraph_msgs::Clock;
@@ -76,6 +78,11 @@ round_trips!(
     round_trip_multi_array_dimension: MultiArrayDimension,
     round_trip_multi_array_layout: MultiArrayLayout,
     round_trip_float64_multi_array: Float64MultiArray,
+    round_trip_key_value: KeyValue,
+    round_trip_diagnostic_status: DiagnosticStatus,
+    round_trip_diagnostic_array: DiagnosticArray,
+    round_trip_ackermann_drive: AckermannDrive,
+    round_trip_ackermann_drive_stamped: AckermannDriveStamped,
 );
 
 /// Bytes that get past the header: a valid message of some type, damaged.
@@ -89,6 +96,8 @@ fn damaged() -> impl Strategy<Value = Vec<u8>> {
         any::<EpisodeSummary>().prop_map(|m| m.to_cdr()),
         any::<TrainingStats>().prop_map(|m| m.to_cdr()),
         any::<Float64MultiArray>().prop_map(|m| m.to_cdr()),
+        any::<DiagnosticArray>().prop_map(|m| m.to_cdr()),
+        any::<AckermannDriveStamped>().prop_map(|m| m.to_cdr()),
     ];
     (
         valid,

@@ -6,7 +6,9 @@
 use serde_json::Value;
 
 use crate::MsgError;
+use crate::ackermann_msgs::{AckermannDrive, AckermannDriveStamped};
 use crate::builtin_interfaces::Time;
+use crate::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use crate::message::{ConstantDesc, FieldDesc, RosMessage};
 use crate::msg::{
     Command, EpisodeSummary, Observation, Perturbation, PlantState, SafetyStatus, TrainingStats,
@@ -130,9 +132,15 @@ known_types!(
     MultiArrayDimension,
     MultiArrayLayout,
     Float64MultiArray,
+    KeyValue,
+    DiagnosticStatus,
+    DiagnosticArray,
+    AckermannDrive,
+    AckermannDriveStamped,
 );
 
-/// Every known type: the `radar_msgs` ones first, then the standard ones they use.
+/// Every known type: the `radar_msgs` ones first, then the standard ones they use, then the
+/// standard ones of the adapters (diagnostics, Ackermann drive).
 pub fn types() -> &'static [TypeInfo] {
     TYPES
 }

@@ -8,6 +8,7 @@
 //!                               └──/radar/attack/actuator (Perturbation)
 //! sim ──/radar/state──▶ monitor ──/radar/safety/status, /radar/episode
 //! sim ──/clock        learner ──/radar/training/stats
+//! policy, monitor ──/diagnostics (diagnostic_msgs/DiagnosticArray)
 //! ```
 //!
 //! Nodes take topic names and QoS from here only. QoS is a plain [`Qos`] (this crate does
@@ -20,6 +21,7 @@ use std::fmt;
 use std::marker::PhantomData;
 
 use crate::MsgError;
+use crate::diagnostic_msgs::DiagnosticArray;
 use crate::message::RosMessage;
 use crate::msg::{
     Command, EpisodeSummary, Observation, Perturbation, PlantState, SafetyStatus, TrainingStats,
@@ -490,6 +492,14 @@ pub const CLOCK: Topic<Clock> = Topic::new(
     "simulation time (sim), for use_sim_time",
 );
 
+/// Diagnostics, as every ROS 2 node publishes them (`diagnostic_updater`): reliable, volatile
+/// (the updater's depth is 1; depth does not affect matching).
+pub const DIAGNOSTICS: Topic<DiagnosticArray> = Topic::new(
+    "/diagnostics",
+    Qos::DEFAULT,
+    "health of the policy and the safety monitor, on change and every period (~1 Hz)",
+);
+
 /// The QoS a node reads `/clock` with under `use_sim_time`: rclcpp's clock profile (best
 /// effort, keep last 1), so it follows `ros2 bag play --clock`, Gazebo and rclcpp clock
 /// publishers (best effort) as well as the sim's (reliable) — a reliable reader would never
@@ -509,6 +519,7 @@ pub static ALL: &[TopicInfo] = &[
     EPISODE.info(),
     TRAINING_STATS.info(),
     CLOCK.info(),
+    DIAGNOSTICS.info(),
 ];
 
 /// The topic named `name` (exactly, e.g. `/radar/state`).
@@ -551,7 +562,7 @@ mod tests {
 
     #[test]
     fn the_graph() {
-        assert_eq!(ALL.len(), 11);
+        assert_eq!(ALL.len(), 12);
         for topic in ALL {
             assert!(TopicName::new(topic.name).is_ok());
             assert_eq!(topic.type_info().type_name, topic.type_name);
@@ -563,6 +574,10 @@ mod tests {
         assert_eq!(names.len(), ALL.len(), "topic names are unique");
         assert_eq!(STATE.type_name(), "radar_msgs/msg/PlantState");
         assert_eq!(CLOCK.type_name(), "rosgraph_msgs/msg/Clock");
+        assert_eq!(
+            DIAGNOSTICS.type_name(),
+            "diagnostic_msgs/msg/DiagnosticArray"
+        );
         assert_eq!(SAFETY_STATUS.qos().durability, Durability::TransientLocal);
         assert_eq!(EPISODE.qos().durability, Durability::TransientLocal);
         assert_eq!(SENSOR_RAW.qos(), Qos::DEFAULT);

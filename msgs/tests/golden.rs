@@ -4,7 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+use radar_msgs::ackermann_msgs::{AckermannDrive, AckermannDriveStamped};
 use radar_msgs::builtin_interfaces::Time;
+use radar_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use radar_msgs::rosgraph_msgs::Clock;
 use radar_msgs::std_msgs::{Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout};
 use radar_msgs::topics::{self, Durability, History, Qos, Reliability};
@@ -94,6 +96,11 @@ fn cdr_matches_rosbags_byte_for_byte() {
         check::<MultiArrayDimension>(&samples),
         check::<MultiArrayLayout>(&samples),
         check::<Float64MultiArray>(&samples),
+        check::<KeyValue>(&samples),
+        check::<DiagnosticStatus>(&samples),
+        check::<DiagnosticArray>(&samples),
+        check::<AckermannDrive>(&samples),
+        check::<AckermannDriveStamped>(&samples),
     ];
     assert_eq!(
         checked.len(),

@@ -23,6 +23,8 @@ MSG_DIRS = {
     "std_msgs": ROOT / "msgs" / "std_interfaces" / "std_msgs" / "msg",
     "builtin_interfaces": ROOT / "msgs" / "std_interfaces" / "builtin_interfaces" / "msg",
     "rosgraph_msgs": ROOT / "msgs" / "std_interfaces" / "rosgraph_msgs" / "msg",
+    "diagnostic_msgs": ROOT / "msgs" / "std_interfaces" / "diagnostic_msgs" / "msg",
+    "ackermann_msgs": ROOT / "msgs" / "std_interfaces" / "ackermann_msgs" / "msg",
 }
 
 PRIMITIVES = {
@@ -104,6 +106,9 @@ Observation = msg_type("radar_msgs/msg/Observation")
 Command = msg_type("radar_msgs/msg/Command")
 Perturbation = msg_type("radar_msgs/msg/Perturbation")
 Clock = msg_type("rosgraph_msgs/msg/Clock")
+PlantState = msg_type("radar_msgs/msg/PlantState")
+DiagnosticArray = msg_type("diagnostic_msgs/msg/DiagnosticArray")
+AckermannDriveStamped = msg_type("ackermann_msgs/msg/AckermannDriveStamped")
 
 # rmw_dds_common (Jazzy): Gid is uint8[16].
 Gid = make_struct("Gid", "rmw_dds_common::msg::dds_::Gid_", [("data", t.array[t.uint8, 16])])

@@ -10,7 +10,8 @@ shape radar-msgs' serde types use), builds each with rosbags' typesys from our .
 
 It also checks, with rosbags:
   * that our copies of the standard .msg files (msgs/std_interfaces) define the same fields
-    and constants as rosbags' Jazzy store;
+    and constants as rosbags' Jazzy store (a package the store lacks, ackermann_msgs, is
+    registered from our copy);
   * that the offered_qos_profiles YAML files in qos/ parse to the policies named below.
 
 The Rust test tests/golden.rs encodes the same samples and compares bytes exactly, and
@@ -104,14 +105,21 @@ def plain(store, typename: str, message) -> dict:
     return out
 
 
-def check_standard_definitions(store) -> None:
-    """Our standard .msg copies must match rosbags' ROS 2 Jazzy store."""
+def check_standard_definitions(store) -> dict:
+    """Our standard .msg copies must match rosbags' ROS 2 Jazzy store; the types it lacks
+    (packages outside ROS 2's core, such as ackermann_msgs) are returned, to register."""
+    missing = {}
     for path in sorted((MSGS / 'std_interfaces').glob('*/msg/*.msg')):
         typename = f'{path.parent.parent.name}/msg/{path.stem}'
         ours = get_types_from_msg(path.read_text(), typename)[typename]
+        if typename not in store.fielddefs:
+            missing[typename] = ours
+            print(f'new {typename}: not in rosbags Jazzy, registered from our copy')
+            continue
         if ours != store.fielddefs[typename]:
             sys.exit(f'{path}: differs from rosbags Jazzy {typename}:\n{ours}\n{store.fielddefs[typename]}')
         print(f'ok  {typename} matches ROS 2 Jazzy')
+    return missing
 
 
 def check_qos() -> None:
@@ -125,8 +133,7 @@ def check_qos() -> None:
 
 def main() -> None:
     store = get_typestore(Stores.ROS2_JAZZY)
-    check_standard_definitions(store)
-    types = {}
+    types = check_standard_definitions(store)
     for path in sorted((MSGS / 'radar_msgs' / 'msg').glob('*.msg')):
         types.update(get_types_from_msg(path.read_text(), f'radar_msgs/msg/{path.stem}'))
     store.register(types)

@@ -295,9 +295,14 @@ fn bag_directory_errors() {
     ));
 
     // Counts that disagree with the files are a verify problem; recover rewrites them.
+    // One step: one message per topic.
+    let n = sample::sample_topics().len();
     fs::write(
         &meta_path,
-        good.replace("  message_count: 16\n", "  message_count: 17\n"),
+        good.replace(
+            &format!("  message_count: {n}\n"),
+            &format!("  message_count: {}\n", n + 1),
+        ),
     )
     .expect("write");
     let report = verify(&dir).expect("verify");
@@ -314,7 +319,7 @@ fn bag_directory_errors() {
     fs::remove_file(&meta_path).expect("rm");
     assert_eq!(
         read_all(&dir).len(),
-        16,
+        n,
         "without metadata.yaml the *.mcap files are read"
     );
     assert!(!verify(&dir).expect("verify").is_ok());

@@ -10,7 +10,9 @@ use radar_bags::{
     BagError, BagMetadata, BagReader, BagWriter, Compression, TopicSpec, WriterOptions, sample,
     verify,
 };
+use radar_msgs::ackermann_msgs::{AckermannDrive, AckermannDriveStamped};
 use radar_msgs::builtin_interfaces::Time;
+use radar_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use radar_msgs::rosgraph_msgs::Clock;
 use radar_msgs::std_msgs::{Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout};
 use radar_msgs::topics::{self, Qos};
@@ -111,6 +113,11 @@ typed_round_trip! {
     typed_multi_array_dimension: MultiArrayDimension,
     typed_multi_array_layout: MultiArrayLayout,
     typed_float64_multi_array: Float64MultiArray,
+    typed_key_value: KeyValue,
+    typed_diagnostic_status: DiagnosticStatus,
+    typed_diagnostic_array: DiagnosticArray,
+    typed_ackermann_drive: AckermannDrive,
+    typed_ackermann_drive_stamped: AckermannDriveStamped,
 }
 
 fn observation(i: u64) -> Observation {
@@ -298,7 +305,8 @@ fn info_and_echo() {
     );
     let text = info.to_string();
     assert!(text.contains("Topic: /radar/state"), "{text}");
-    assert!(text.contains("Messages:          48"), "{text}");
+    let messages = format!("Messages:          {}", 3 * sample::sample_topics().len());
+    assert!(text.contains(&messages), "{text}");
 
     let echoed: Vec<_> = bag
         .echo("/radar/state")
