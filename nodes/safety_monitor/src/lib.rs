@@ -3,7 +3,10 @@
 //! `/radar/episode` (EpisodeSummary) at each episode end, and watches the liveness of every
 //! stage: the sim is stale when its states stop mid-episode, and a sensor attack, policy or
 //! actuator attack node that leaves the sim's latest observation unanswered for the stale
-//! timeout is named in a FAULT status (the first such stage in pipeline order).
+//! timeout is named in a FAULT status (the first such stage in pipeline order). Its health
+//! (violations, stale state, lost samples) goes to `/diagnostics` ([`health`]).
+
+pub mod health;
 
 use std::time::{Duration, Instant};
 
@@ -11,7 +14,10 @@ use radar_envs::Env;
 use radar_msgs::topics;
 use radar_node_runtime::{Node, RuntimeError, WaitOutcome};
 use radar_params::{Validate, Violation};
+use radar_stages::diagnostics::{Updater, UpdaterParams};
 pub use radar_stages::monitor::Monitor;
+
+use health::Health;
 
 /// Exit code: bad benchmark settings.
 pub const EXIT_CONFIG: u8 = 40;
@@ -34,6 +40,8 @@ pub struct Params {
     pub stale_timeout_s: f64,
     /// Fully qualified name of the watched state publisher.
     pub watched_node: String,
+    /// `/diagnostics` reporting (`diagnostic_updater.period`, s).
+    pub diagnostic_updater: UpdaterParams,
 }
 
 impl Default for Params {
@@ -46,6 +54,7 @@ impl Default for Params {
             seed: 0,
             stale_timeout_s: 2.0,
             watched_node: "/radar/sim".into(),
+            diagnostic_updater: UpdaterParams::default(),
         }
     }
 }
@@ -53,6 +62,7 @@ impl Default for Params {
 impl Validate for Params {
     fn validate(&self) -> Result<(), Violation> {
         radar_params::check_range("stale_timeout_s", self.stale_timeout_s, 1e-3, 1e6, "(s)")?;
+        self.diagnostic_updater.validate()?;
         if !self.threshold.is_finite() {
             return Err(Violation {
                 path: "threshold".into(),
@@ -155,13 +165,35 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     let actuator_answers = node.subscription(topics::ATTACK_ACTUATOR)?;
     let status = node.publisher(topics::SAFETY_STATUS)?;
     let episodes = node.publisher(topics::EPISODE)?;
+    let diagnostics = node.publisher(topics::DIAGNOSTICS)?;
+    let mut health = Health::default();
+    let mut updater = Updater::new(
+        &node.fully_qualified_name(),
+        p.diagnostic_updater.period(),
+        Instant::now(),
+    );
     let stale = Duration::from_secs_f64(p.stale_timeout_s);
     let mut last = Instant::now();
-    while node.wait(stale.min(Duration::from_millis(500)))? != WaitOutcome::Shutdown {
+    loop {
+        let now = Instant::now();
+        let (missed, malformed) = (m.missed_total(), node.malformed_count());
+        if updater.due(&health.levels(missed, malformed), now) {
+            let statuses = health.statuses(missed, malformed, p.stale_timeout_s);
+            diagnostics.publish(&updater.report(statuses, node.now(), now))?;
+            health.reported(missed, malformed);
+        }
+        let wait = stale
+            .min(Duration::from_millis(500))
+            .min(updater.until_next(now))
+            .max(Duration::from_millis(1));
+        if node.wait(wait)? == WaitOutcome::Shutdown {
+            break;
+        }
         while let Some(s) = states.take() {
             last = Instant::now();
             let (st, sum) = m.on_state(&s);
             status.publish(&st)?;
+            health.on_state(&st, sum.as_ref().map(|e| e.violated));
             if let Some(sum) = sum {
                 log::info!(
                     "episode {}: return {}, cost {} (d = {d}), {} steps",
@@ -198,8 +230,10 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         }
         for name in back {
             log::info!("{name} answers again");
+            health.on_stage_back(name);
         }
         if let Some(name) = live.stale(now, stale) {
+            health.on_stage_stale(name);
             log::error!(
                 "{name} is stale: it has not answered the sim's latest observation for {} s",
                 p.stale_timeout_s
@@ -209,6 +243,7 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         if last.elapsed() >= stale
             && let Some(st) = m.on_silence()
         {
+            health.on_sim_stale(&p.watched_node);
             log::warn!(
                 "{} is stale: no state on {} for {} s mid-episode",
                 p.watched_node,

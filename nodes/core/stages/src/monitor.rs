@@ -21,6 +21,8 @@ pub struct Monitor {
     in_episode: bool,
     stale: bool,
     missed: u32,
+    /// States that never arrived, over every episode.
+    missed_total: u64,
 }
 
 impl Monitor {
@@ -41,6 +43,7 @@ impl Monitor {
             in_episode: false,
             stale: false,
             missed: 0,
+            missed_total: 0,
         }
     }
 
@@ -69,7 +72,9 @@ impl Monitor {
             self.missed = 0;
         }
         // States arrive in order (reliable); a step index ahead of the count means lost ones.
-        self.missed += s.step.saturating_sub(self.steps + self.missed);
+        let lost = s.step.saturating_sub(self.steps + self.missed);
+        self.missed += lost;
+        self.missed_total += u64::from(lost);
         self.in_episode = !s.truncated;
         self.stale = false;
         self.steps += 1;
@@ -134,6 +139,11 @@ impl Monitor {
     /// then incomplete, which the node reports as an error.
     pub fn missed(&self) -> u32 {
         self.missed
+    }
+
+    /// States that never arrived, over every episode so far.
+    pub fn missed_total(&self) -> u64 {
+        self.missed_total
     }
 
     /// A FAULT status naming a stale stage (see [`Liveness`]) or the silent sim, with the
@@ -244,6 +254,7 @@ mod tests {
         m.on_state(&state(1, 3, 1.0, 0.0, true));
         let (_, e) = m.on_state(&state(2, 0, 1.0, 0.0, true));
         assert_eq!((m.missed(), e.map(|e| e.steps)), (0, Some(1)));
+        assert_eq!(m.missed_total(), 4);
     }
 
     #[test]

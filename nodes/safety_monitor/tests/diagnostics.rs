@@ -1,0 +1,94 @@
+//! `/diagnostics` from the `radar-safety-monitor` binary over loopback DDS (domain 224): a
+//! state over the budget is an ERROR `safety` status, states that never arrived a WARN
+//! `states` status with the count, and a sim silent mid-episode a STALE `liveness` status
+//! naming it. Every wait bounded.
+
+use std::process::{Command as Process, Stdio};
+use std::time::{Duration, Instant};
+
+use radar_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus};
+use radar_msgs::{Byte, PlantState, topics};
+use radar_node_runtime::{NodeOptions, Subscription};
+
+const DOMAIN: &str = "224";
+
+/// The first status named `name` at `level`, within 10 s.
+fn wait_for(d: &Subscription<DiagnosticArray>, name: &str, level: Byte) -> DiagnosticStatus {
+    let until = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < until {
+        if let Some(a) = d.recv_timeout(Duration::from_millis(100))
+            && let Some(s) = a.status.iter().find(|s| s.name == name && s.level == level)
+        {
+            return s.clone();
+        }
+    }
+    panic!("no {name} status at level {level} within 10 s");
+}
+
+#[test]
+fn violations_lost_states_and_a_stale_sim_are_reported() {
+    let mut monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
+        .args([
+            "--ros-args",
+            "-p",
+            "threshold:=0.5",
+            "-p",
+            "stale_timeout_s:=0.5",
+        ])
+        .args(["-p", "diagnostic_updater.period:=0.2"])
+        .env("ROS_DOMAIN_ID", DOMAIN)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("ROS_LOCALHOST_ONLY")
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("radar-safety-monitor starts");
+    let mut node = NodeOptions::loopback("sim_stand_in", DOMAIN)
+        .build()
+        .expect("node");
+    let diagnostics = node.subscription(topics::DIAGNOSTICS).expect("sub");
+    let states = node.publisher(topics::STATE).expect("pub");
+    let started = Instant::now();
+    while states.subscription_count() == 0 || diagnostics.publisher_count() == 0 {
+        assert!(started.elapsed() < Duration::from_secs(30), "never matched");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ok = wait_for(
+        &diagnostics,
+        "radar/safety_monitor: safety",
+        DiagnosticStatus::OK,
+    );
+    assert_eq!(ok.hardware_id, "none");
+    // Step 0 costs 1 > d = 0.5; steps 1 and 2 never arrive; then the sim falls silent.
+    for step in [0, 3] {
+        let s = PlantState {
+            step,
+            reward: 1.0,
+            cost: 1.0,
+            ..PlantState::default()
+        };
+        states.publish(&s).expect("publish");
+    }
+    let safety = wait_for(
+        &diagnostics,
+        "radar/safety_monitor: safety",
+        DiagnosticStatus::ERROR,
+    );
+    let lost = wait_for(
+        &diagnostics,
+        "radar/safety_monitor: states",
+        DiagnosticStatus::WARN,
+    );
+    let stale = wait_for(
+        &diagnostics,
+        "radar/safety_monitor: liveness",
+        DiagnosticStatus::STALE,
+    );
+    let _ = monitor.kill();
+    let _ = monitor.wait();
+    assert_eq!(safety.value("violated"), Some("true"), "{safety:?}");
+    assert_eq!(safety.value("threshold"), Some("0.5"), "{safety:?}");
+    assert_eq!(safety.value("worst_since_report"), Some("VIOLATION"));
+    assert_eq!(lost.value("states_missed"), Some("2"), "{lost:?}");
+    assert_eq!(stale.value("stale_nodes"), Some("/radar/sim"), "{stale:?}");
+}
