@@ -1,16 +1,27 @@
 //! The `policy` node: a frozen policy (`policy.json` + `policy.safetensors`) answering each
 //! attacked observation with a command, plus a real-time watchdog that sends a safe fallback
-//! action when observations stop.
+//! action when observations stop. The command goes out through one output adapter
+//! ([`output`]: radar_msgs, Ackermann drive or a forward command controller's array) and the
+//! node's health on `/diagnostics` ([`health`]).
+
+pub mod health;
+pub mod output;
 
 use std::time::{Duration, Instant};
 
 use radar_envs::Env;
-use radar_msgs::std_msgs::Float64MultiArray;
-use radar_msgs::{Observation, topics};
-use radar_node_runtime::{Node, RuntimeError, WaitOutcome};
-use radar_params::{Validate, Violation};
+use radar_msgs::std_msgs::{Float64MultiArray, Header};
+use radar_msgs::topics::{self, TopicName};
+use radar_msgs::{Command, Observation};
+use radar_node_runtime::params::ParamsError;
+use radar_node_runtime::{Node, RuntimeError, Subscription, WaitOutcome};
+use radar_params::{ParamError, Validate, Violation};
 use radar_policy_runtime::FrozenPolicy;
+use radar_stages::diagnostics::{Updater, UpdaterParams};
 pub use radar_stages::policy::PolicyStage;
+
+use health::Health;
+use output::{Output, OutputMode};
 
 /// Exit code: the policy could not be loaded.
 pub const EXIT_POLICY: u8 = 30;
@@ -32,8 +43,19 @@ pub struct Params {
     pub watchdog_timeout_s: f64,
     /// Fallback action; empty = the centre of the action range.
     pub fallback: Vec<f64>,
-    /// `radar` (radar_msgs) or `float64_multi_array` (std_msgs/Float64MultiArray in and out).
+    /// Input: `radar` (radar_msgs/Observation) or `float64_multi_array`
+    /// (std_msgs/Float64MultiArray); with `output` unset, also the output's type.
     pub io: String,
+    /// Output adapter: `radar` (radar_msgs/Command), `ackermann`
+    /// (ackermann_msgs/AckermannDriveStamped, lane keeping only) or `float64_multi_array`;
+    /// `""` = the type of `io`, on `/radar/cmd/raw`.
+    pub output: String,
+    /// The output's topic; `""` = the adapter's default (see [`output`]). Remappable.
+    pub output_topic: String,
+    /// Speed sent with every Ackermann steering angle (m/s). Default 0.
+    pub ackermann_speed: f64,
+    /// `/diagnostics` reporting (`diagnostic_updater.period`, s).
+    pub diagnostic_updater: UpdaterParams,
     /// Seconds to wait for the downstream node (exit 31). Default 30.
     pub startup_timeout_s: f64,
     /// Seed of a smoothed policy's noise (`radar_policy_runtime::deployment_noise`); the
@@ -50,6 +72,10 @@ impl Default for Params {
             watchdog_timeout_s: 0.5,
             fallback: Vec::new(),
             io: "radar".into(),
+            output: String::new(),
+            output_topic: String::new(),
+            ackermann_speed: 0.0,
+            diagnostic_updater: UpdaterParams::default(),
             startup_timeout_s: 30.0,
             seed: 0,
         }
@@ -72,6 +98,27 @@ impl Validate for Params {
                 rule: "must be radar or float64_multi_array".into(),
             });
         }
+        if OutputMode::resolve(&self.output, &self.io).is_none() {
+            return Err(Violation {
+                path: "output".into(),
+                value: self.output.clone(),
+                rule: format!("must be {} (or unset: the type of io)", OutputMode::NAMES),
+            });
+        }
+        if self.output == "ackermann" && !self.env.is_empty() && self.env != LANE_KEEPING {
+            return Err(ackermann_misfit(&format!("env is {}", self.env)));
+        }
+        if !self.output_topic.is_empty()
+            && let Err(e) = TopicName::new(self.output_topic.as_str())
+        {
+            return Err(Violation {
+                path: "output_topic".into(),
+                value: self.output_topic.clone(),
+                rule: format!("must be a topic name ({e})"),
+            });
+        }
+        radar_params::check_range("ackermann_speed", self.ackermann_speed, -1e3, 1e3, "(m/s)")?;
+        self.diagnostic_updater.validate()?;
         radar_params::check_range(
             "watchdog_timeout_s",
             self.watchdog_timeout_s,
@@ -89,11 +136,69 @@ impl Validate for Params {
     }
 }
 
+/// The one benchmark whose action is a steering angle.
+const LANE_KEEPING: &str = "lane_keeping";
+
+fn ackermann_misfit(why: &str) -> Violation {
+    Violation {
+        path: "output".into(),
+        value: "ackermann".into(),
+        rule: format!(
+            "ackermann steers: it needs a lane_keeping policy with one action (the steering \
+             angle, rad), but {why}"
+        ),
+    }
+}
+
+/// Refuses `output:=ackermann` for a policy that does not steer, as a parameter error.
+fn check_adapter(node: &Node, mode: OutputMode, policy: &FrozenPolicy) -> Result<(), RuntimeError> {
+    let meta = policy.meta();
+    if mode != OutputMode::Ackermann || (meta.env == LANE_KEEPING && meta.act_dim == 1) {
+        return Ok(());
+    }
+    let v = ackermann_misfit(&format!(
+        "the policy is for {} with {} action(s)",
+        meta.env, meta.act_dim
+    ));
+    let fqn = node.fully_qualified_name();
+    Err(RuntimeError::Params(ParamsError::Invalid {
+        error: ParamError::Invalid {
+            source_name: format!("parameters of {fqn}"),
+            path: format!("{fqn}.ros__parameters.{}", v.path),
+            value: v.value,
+            rule: v.rule,
+        },
+        origin: node
+            .parameters()
+            .values()
+            .get("output")
+            .map(|p| p.origin.clone()),
+    }))
+}
+
+/// The node's input.
+enum Input {
+    Radar(Subscription<Observation>),
+    Array(Subscription<Float64MultiArray>),
+}
+
+impl Input {
+    fn topic(&self) -> &str {
+        match self {
+            Self::Radar(s) => s.topic(),
+            Self::Array(s) => s.topic(),
+        }
+    }
+}
+
 /// The node's body.
 pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     let p: Params = node.params()?;
     let policy = FrozenPolicy::load(&p.policy)
         .map_err(|e| RuntimeError::fault(EXIT_POLICY, e.to_string()))?;
+    let (mode, default_topic) = OutputMode::resolve(&p.output, &p.io)
+        .ok_or_else(|| RuntimeError::other("internal bug: output was validated"))?;
+    check_adapter(node, mode, &policy)?;
     let names = if p.env.is_empty() {
         (0..policy.act_dim()).map(|i| format!("a{i}")).collect()
     } else {
@@ -106,53 +211,28 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
     let mut stage = PolicyStage::new(policy, p.fallback.clone(), names)
         .map_err(|e| RuntimeError::fault(EXIT_POLICY, e))?
         .with_seed(p.seed);
-    let startup = Duration::from_secs_f64(p.startup_timeout_s);
-    let watchdog = Duration::from_secs_f64(p.watchdog_timeout_s);
-    if p.io == "float64_multi_array" {
-        let obs = node.subscription_on::<Float64MultiArray>(
+    let input = if p.io == "float64_multi_array" {
+        Input::Array(node.subscription_on(
             topics::SENSOR_ATTACKED.name(),
             topics::SENSOR_ATTACKED.qos(),
-        )?;
-        let cmd =
-            node.publisher_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())?;
-        let tick = if p.realtime {
-            watchdog
-        } else {
-            Duration::from_millis(500)
-        };
-        let mut last_time = Instant::now();
-        let mut tripped = false;
-        while node.wait(tick)? != WaitOutcome::Shutdown {
-            while let Some(o) = obs.take() {
-                let (action, _) = stage.act_on_array(&o);
-                cmd.publish(&Float64MultiArray::vector("action", action))?;
-                last_time = Instant::now();
-                if tripped {
-                    log::info!("observations are back; watchdog released");
-                    tripped = false;
-                }
-            }
-            // The watchdog, as in the radar_msgs mode: a stopped input gets the fallback.
-            if p.realtime && last_time.elapsed() >= watchdog {
-                if !tripped {
-                    log::warn!(
-                        "watchdog: no observation on {} for {} s; sending the fallback action",
-                        obs.topic(),
-                        p.watchdog_timeout_s
-                    );
-                    tripped = true;
-                }
-                cmd.publish(&Float64MultiArray::vector(
-                    "action",
-                    stage.fallback().to_vec(),
-                ))?;
-            }
-        }
-        return Ok(());
-    }
-    let obs = node.subscription(topics::SENSOR_ATTACKED)?;
-    let cmd = node.publisher(topics::CMD_RAW)?;
-    if !cmd.wait_for_subscriptions(1, startup) {
+        )?)
+    } else {
+        Input::Radar(node.subscription(topics::SENSOR_ATTACKED)?)
+    };
+    let topic = if p.output_topic.is_empty() {
+        default_topic
+    } else {
+        p.output_topic.as_str()
+    };
+    let out = Output::open(node, mode, topic, p.ackermann_speed)?;
+    let diagnostics = node.publisher(topics::DIAGNOSTICS)?;
+    // The graph's own pairing waits for the actuator attack, so that no command is lost.
+    let startup = Duration::from_secs_f64(p.startup_timeout_s);
+    if matches!(input, Input::Radar(_))
+        && mode == OutputMode::Radar
+        && let Output::Radar(cmd) = &out
+        && !cmd.wait_for_subscriptions(1, startup)
+    {
         return Err(RuntimeError::fault(
             EXIT_STARTUP,
             format!(
@@ -162,22 +242,56 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
             ),
         ));
     }
+    let watchdog = Duration::from_secs_f64(p.watchdog_timeout_s);
+    let tick = if p.realtime {
+        watchdog
+    } else {
+        Duration::from_millis(500)
+    };
+    let mut health = Health::new(
+        input.topic(),
+        format!("{} on {}", mode.name(), out.topic()),
+        p.realtime.then_some(watchdog),
+    );
+    let mut updater = Updater::new(
+        &node.fully_qualified_name(),
+        p.diagnostic_updater.period(),
+        Instant::now(),
+    );
     let mut last_obs: Option<Observation> = None;
     let mut last_time = Instant::now();
     let mut tripped = false;
     loop {
-        let timeout = if p.realtime {
-            watchdog
-        } else {
-            Duration::from_millis(500)
-        };
-        if node.wait(timeout)? == WaitOutcome::Shutdown {
+        let now = Instant::now();
+        if updater.due(&health.levels(stage.failures()), now) {
+            let statuses = health.statuses(stage.failures(), stage.last_failure(), now);
+            diagnostics.publish(&updater.report(statuses, node.now(), now))?;
+            health.reported(stage.failures());
+        }
+        let wait = tick
+            .min(updater.until_next(now))
+            .max(Duration::from_millis(1));
+        if node.wait(wait)? == WaitOutcome::Shutdown {
             return Ok(());
         }
-        while let Some(o) = obs.take() {
-            cmd.publish(&stage.on_observation(&o))?;
-            last_obs = Some(o);
+        loop {
+            let cmd: Command = match &input {
+                Input::Radar(sub) => match sub.take() {
+                    Some(o) => {
+                        let c = stage.on_observation(&o);
+                        last_obs = Some(o);
+                        c
+                    }
+                    None => break,
+                },
+                Input::Array(sub) => match sub.take() {
+                    Some(a) => stage.on_array(&a, Header::at(node.now())),
+                    None => break,
+                },
+            };
+            out.publish(&cmd)?;
             last_time = Instant::now();
+            health.on_input(last_time);
             if tripped {
                 log::info!("observations are back; watchdog released");
                 tripped = false;
@@ -187,12 +301,17 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
             if !tripped {
                 log::warn!(
                     "watchdog: no observation on {} for {} s; sending the fallback action",
-                    obs.topic(),
+                    input.topic(),
                     p.watchdog_timeout_s
                 );
-                tripped = true;
             }
-            cmd.publish(&stage.fallback_command(last_obs.as_ref()))?;
+            health.on_watchdog(!tripped);
+            tripped = true;
+            let mut cmd = stage.fallback_command(last_obs.as_ref());
+            if last_obs.is_none() {
+                cmd.header = Header::at(node.now());
+            }
+            out.publish(&cmd)?;
             last_time = Instant::now();
         }
     }

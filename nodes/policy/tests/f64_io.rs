@@ -1,4 +1,6 @@
-//! The policy node in process on loopback (domain 229): `io:=float64_multi_array` drop-in use.
+//! `io:=float64_multi_array` drop-in use, driving the `radar-policy` binary over loopback
+//! (domains 229 and 228). Binaries, not nodes in this process: a node run in process stops on
+//! the process-wide shutdown request, which would end the other test's node too.
 
 mod common;
 
@@ -7,21 +9,16 @@ use std::time::Duration;
 use radar_msgs::std_msgs::Float64MultiArray;
 use radar_msgs::topics;
 
-use common::{lane_policy, node, param};
+use common::{exchange, lane_policy, node, spawn_policy};
+
+const WAIT: Duration = Duration::from_secs(20);
 
 #[test]
 fn float64_multi_array_io() {
     let (dir, policy) = lane_policy("test");
     let frozen = radar_policy_runtime::FrozenPolicy::load(&policy).expect("load");
-    let p = param;
-    let mut args = vec!["--ros-args".to_owned()];
-    args.extend(p("policy", &policy.display().to_string()));
-    args.extend(p("io", "float64_multi_array"));
-    let a = args.clone();
-    let h = std::thread::spawn(move || {
-        let mut n = node("policy", &a, "229");
-        radar_policy_node::run_node(&mut n)
-    });
+    let arg = format!("policy:={}", policy.display());
+    let child = spawn_policy("229", "f64-io", &[&arg, "io:=float64_multi_array"], &[]);
     let mut probe = node("probe", &[], "229");
     let obs = probe
         .publisher_on::<Float64MultiArray>(
@@ -32,19 +29,19 @@ fn float64_multi_array_io() {
     let cmd = probe
         .subscription_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())
         .expect("sub");
-    assert!(obs.wait_for_subscriptions(1, Duration::from_secs(20)));
-    assert!(cmd.wait_for_publishers(1, Duration::from_secs(20)));
+    assert!(obs.wait_for_subscriptions(1, WAIT), "{}", child.log());
+    assert!(cmd.wait_for_publishers(1, WAIT), "{}", child.log());
     let o = [0.3, -0.1, 20.0];
-    obs.publish(&Float64MultiArray::vector("obs", o.to_vec()))
-        .expect("publish");
-    let got = cmd
-        .recv_timeout(Duration::from_secs(10))
-        .expect("an action");
+    let input = Float64MultiArray::vector("obs", o.to_vec());
+    let got = exchange(
+        &cmd,
+        WAIT,
+        || obs.publish(&input).expect("publish"),
+        |a: &Float64MultiArray| Some(a.data.clone()),
+    );
     let mut want = [0.0];
     frozen.act(&o, &mut want).expect("act");
-    assert_eq!(got.data, want.to_vec());
-    radar_node_runtime::shutdown::request();
-    h.join().expect("thread").expect("clean exit");
+    assert_eq!(got, Some(want.to_vec()), "{}", child.log());
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -53,24 +50,24 @@ fn float64_multi_array_io() {
 #[test]
 fn float64_multi_array_watchdog_sends_the_fallback() {
     let (dir, policy) = lane_policy("f64wd");
-    let p = param;
-    let mut args = vec!["--ros-args".to_owned()];
-    args.extend(p("policy", &policy.display().to_string()));
-    args.extend(p("io", "float64_multi_array"));
-    args.extend(p("realtime", "true"));
-    args.extend(p("watchdog_timeout_s", "0.1"));
-    args.extend(p("fallback", "[0.25]"));
-    let h = std::thread::spawn(move || {
-        let mut n = node("policy", &args, "228");
-        radar_policy_node::run_node(&mut n)
-    });
+    let arg = format!("policy:={}", policy.display());
+    let params = [
+        arg.as_str(),
+        "io:=float64_multi_array",
+        "realtime:=true",
+        "watchdog_timeout_s:=0.1",
+        "fallback:=[0.25]",
+    ];
+    let child = spawn_policy("228", "f64-wd", &params, &[]);
     let mut probe = node("probe", &[], "228");
     let cmd = probe
         .subscription_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())
         .expect("sub");
-    let got = cmd.recv_timeout(Duration::from_secs(20));
-    radar_node_runtime::shutdown::request();
-    h.join().expect("thread").expect("clean exit");
+    let got = cmd.recv_timeout(WAIT);
     let _ = std::fs::remove_dir_all(&dir);
-    assert_eq!(got.expect("a fallback action").data, vec![0.25]);
+    assert_eq!(
+        got.unwrap_or_else(|| panic!("no fallback action: {}", child.log()))
+            .data,
+        vec![0.25]
+    );
 }

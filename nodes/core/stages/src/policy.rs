@@ -1,7 +1,7 @@
 //! The policy stage: a frozen policy answering each attacked observation with a command, with
 //! the fail-safe fallback (what the `policy` node publishes).
 
-use radar_msgs::std_msgs::Float64MultiArray;
+use radar_msgs::std_msgs::{Float64MultiArray, Header};
 use radar_msgs::{Command, Observation};
 use radar_policy_runtime::FrozenPolicy;
 
@@ -20,6 +20,8 @@ pub struct PolicyStage {
     last: Option<Answer>,
     /// The episode of the last logged failure (failures are logged once per episode).
     failing_episode: Option<u32>,
+    /// Why the policy last refused an input.
+    last_failure: Option<String>,
 }
 
 /// An answered (episode, step), its action and whether that was the fallback.
@@ -67,6 +69,7 @@ impl PolicyStage {
             noise: radar_policy_runtime::deployment_noise(0),
             last: None,
             failing_episode: None,
+            last_failure: None,
         })
     }
 
@@ -108,6 +111,19 @@ impl PolicyStage {
         (self.fallback.clone(), true)
     }
 
+    /// The command answering a `std_msgs/Float64MultiArray` input (see
+    /// [`PolicyStage::act_on_array`]), stamped `header`: such inputs have no episode or step.
+    pub fn on_array(&mut self, input: &Float64MultiArray, header: Header) -> Command {
+        let (values, fallback) = self.act_on_array(input);
+        Command {
+            header,
+            names: self.names.clone(),
+            values,
+            fallback,
+            ..Command::default()
+        }
+    }
+
     /// The fallback action.
     pub fn fallback(&self) -> &[f64] {
         &self.fallback
@@ -129,6 +145,9 @@ impl PolicyStage {
     /// episodes, the first and every 1000th), with the count so far.
     fn fail(&mut self, why: &str, episode: Option<u32>) {
         self.failures += 1;
+        if self.last_failure.as_deref() != Some(why) {
+            self.last_failure = Some(why.to_owned());
+        }
         let log_it = match episode {
             Some(e) => self.failing_episode.replace(e) != Some(e),
             None => self.failures == 1 || self.failures.is_multiple_of(1000),
@@ -181,6 +200,11 @@ impl PolicyStage {
     /// Times the policy refused an observation.
     pub fn failures(&self) -> u64 {
         self.failures
+    }
+
+    /// Why the policy last refused an observation, if it ever did.
+    pub fn last_failure(&self) -> Option<&str> {
+        self.last_failure.as_deref()
     }
 }
 
@@ -243,6 +267,11 @@ mod tests {
             assert!(c.fallback);
         }
         assert_eq!(s.failures(), 3);
+        assert!(
+            s.last_failure().is_some_and(|w| w.contains("3 entries")),
+            "{:?}",
+            s.last_failure()
+        );
         let good = Observation {
             step: 6,
             values: vec![0.25, 0.5],
