@@ -92,6 +92,7 @@ fn every_node_readme_shows_a_params_file_its_binary_accepts() {
         ("sim", "radar-sim"),
         ("sensor_attack", "radar-sensor-attack"),
         ("actuator_attack", "radar-actuator-attack"),
+        ("safety_monitor", "radar-safety-monitor"),
     ] {
         let dir = scratch(node);
         let file = dir.join(format!("{node}.yaml"));
@@ -101,6 +102,24 @@ fn every_node_readme_shows_a_params_file_its_binary_accepts() {
             .unwrap_or_else(|e| panic!("nodes/{node}/README.md: {e}"));
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn the_policy_readme_params_file_starts_the_controller() {
+    let dir = scratch("policy");
+    radar_policy_runtime::save_linear_test_policy(
+        dir.join("runs/lane"),
+        "lane_keeping",
+        3,
+        (&[-0.5], &[0.5]),
+        1,
+    )
+    .unwrap();
+    let file = dir.join("policy.yaml");
+    std::fs::write(&file, readme_block("policy")).unwrap();
+    accepts("radar-policy", &file, &dir, Duration::from_millis(2500))
+        .unwrap_or_else(|e| panic!("nodes/policy/README.md: {e}"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

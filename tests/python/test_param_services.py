@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import param_client as pc
 import radar_idl as msg
-from conftest import wait_for
+from conftest import take_raw, wait_for
 from test_interop import CMD_TOPIC, OBS_TOPIC, exchange, observation
 
 NODE = "/radar/echo"
@@ -90,3 +90,47 @@ def test_set_changes_the_running_node_and_refusals_say_why(start_node, peer):
     assert not atomic.result.successful and "read-only" in atomic.result.reason
     got = c["GetParameters"].call(pc.request("GetParameters", names=["gain"]))
     assert got.values[0].double_value == 2.0
+
+
+def test_the_policy_node_takes_a_new_fallback_and_watchdog_at_run_time(domain, peer, tmp_path):
+    """`ros2 param set /radar/policy fallback "[0.25]"`: checked against the action range like
+    at start-up, then sent for an input the policy refuses; everything else is read-only."""
+    import math
+
+    import cargo_artifacts
+    from conftest import NodeProcess
+    from test_graph_echo import write_policy
+
+    policy = write_policy(tmp_path / "policy")  # lane keeping, action range [-0.5, 0.5]
+    node = NodeProcess(cargo_artifacts.executable("radar-policy"), domain,
+                       ["--ros-args", "-p", f"policy:={policy}", "-p", "realtime:=true", "-p", "watchdog_timeout_s:=30.0"])
+    try:
+        reader = peer.reader(CMD_TOPIC, msg.Command)
+        writer = peer.writer(OBS_TOPIC, msg.Observation)
+        c = {s: pc.ServiceClient(peer.participant, "/radar/policy", s) for s in ("SetParameters", "DescribeParameters")}
+        wait_for("the policy node's parameter services", lambda: all(x.ready() for x in c.values()))
+        described = c["DescribeParameters"].call(pc.request("DescribeParameters", names=["fallback", "watchdog_timeout_s", "policy"]))
+        assert [d.read_only for d in described.descriptors] == [False, False, True]
+
+        def set_(name, v):
+            return c["SetParameters"].call(pc.request("SetParameters", parameters=[pc.parameter(name, v)])).results[0]
+
+        outside = set_("fallback", pc.value(pc.DOUBLE_ARRAY, double_array_value=pc.np.array([0.7])))
+        assert not outside.successful and "fallback[0] = 0.7" in outside.reason and "[-0.5, 0.5]" in outside.reason
+        short = set_("watchdog_timeout_s", pc.value(pc.DOUBLE, double_value=0.0))
+        assert not short.successful and "watchdog_timeout_s" in short.reason
+        ok = set_("fallback", pc.value(pc.DOUBLE_ARRAY, double_array_value=pc.np.array([0.25])))
+        assert ok.successful, ok.reason
+        # A NaN observation: the policy cannot act, the node sends the new fallback.
+        bad = observation(first=math.nan)
+        got = []
+
+        def fallback_seen():
+            for raw in take_raw(reader):
+                m = msg.Command.deserialize(raw)
+                got.append(m)
+            return any(m.fallback and m.values == [0.25] for m in got)
+
+        wait_for("the new fallback for a NaN observation", fallback_seen, interval=0.1, tick=lambda: writer.write(bad))
+    finally:
+        node.stop()

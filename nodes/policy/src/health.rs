@@ -59,6 +59,13 @@ impl Health {
         self.tripped = false;
     }
 
+    /// A new watchdog timeout (a parameter update).
+    pub fn set_watchdog(&mut self, timeout: Duration) {
+        if self.watchdog.is_some() {
+            self.watchdog = Some(timeout);
+        }
+    }
+
     /// The watchdog sent the fallback; `first` for the first one of a silence.
     pub fn on_watchdog(&mut self, first: bool) {
         self.fallbacks += 1;

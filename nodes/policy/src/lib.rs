@@ -13,15 +13,19 @@ use radar_envs::Env;
 use radar_msgs::std_msgs::{Float64MultiArray, Header};
 use radar_msgs::topics::{self, TopicName};
 use radar_msgs::{Command, Observation};
-use radar_node_runtime::params::ParamsError;
+use radar_node_runtime::params::{ParamValue, ParamsError};
 use radar_node_runtime::{Node, RuntimeError, Subscription, WaitOutcome};
 use radar_params::{ParamError, Validate, Violation};
 use radar_policy_runtime::FrozenPolicy;
 use radar_stages::diagnostics::{Updater, UpdaterParams};
 pub use radar_stages::policy::PolicyStage;
+use radar_stages::policy::check_fallback;
 
 use health::Health;
 use output::{Output, OutputMode};
+
+/// History depth of an outside sensor input (REP 2003's sensor-data profile keeps 5).
+pub const SENSOR_DATA_DEPTH: u32 = 5;
 
 /// Exit code: the policy could not be loaded.
 pub const EXIT_POLICY: u8 = 30;
@@ -212,9 +216,11 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         .map_err(|e| RuntimeError::fault(EXIT_POLICY, e))?
         .with_seed(p.seed);
     let input = if p.io == "float64_multi_array" {
+        // An outside sensor: REP 2003's sensor-data profile (best effort matches reliable
+        // publishers too); `qos_overrides` can change it.
         Input::Array(node.subscription_on(
             topics::SENSOR_ATTACKED.name(),
-            topics::SENSOR_ATTACKED.qos(),
+            topics::Qos::best_effort(SENSOR_DATA_DEPTH),
         )?)
     } else {
         Input::Radar(node.subscription(topics::SENSOR_ATTACKED)?)
@@ -242,8 +248,33 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
             ),
         ));
     }
-    let watchdog = Duration::from_secs_f64(p.watchdog_timeout_s);
-    let tick = if p.realtime {
+    // `ros2 param set` may change these two while the node runs, each checked as at start-up.
+    {
+        let policy = stage.policy().clone();
+        node.allow_parameter_updates(
+            &[
+                (
+                    "fallback",
+                    ParamValue::DoubleArray(stage.fallback().to_vec()),
+                ),
+                (
+                    "watchdog_timeout_s",
+                    ParamValue::Double(p.watchdog_timeout_s),
+                ),
+            ],
+            move |name, value| match (name, value) {
+                ("fallback", ParamValue::DoubleArray(f)) => check_fallback(&policy, f),
+                ("watchdog_timeout_s", ParamValue::Double(t)) => {
+                    radar_params::check_range("watchdog_timeout_s", *t, 1e-3, 1e6, "(s)")
+                        .map_err(|v| format!("{} = {}: {}", v.path, v.value, v.rule))
+                }
+                _ => Err(format!("{name} cannot change at run time")),
+            },
+        );
+    }
+    let mut watchdog_s = p.watchdog_timeout_s;
+    let mut watchdog = Duration::from_secs_f64(watchdog_s);
+    let mut tick = if p.realtime {
         watchdog
     } else {
         Duration::from_millis(500)
@@ -274,6 +305,29 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         if node.wait(wait)? == WaitOutcome::Shutdown {
             return Ok(());
         }
+        for (name, value) in node.take_parameter_updates() {
+            match (name.as_str(), value) {
+                ("fallback", ParamValue::DoubleArray(f)) => {
+                    log::info!(
+                        "fallback {:?} -> {f:?} (parameter update)",
+                        stage.fallback()
+                    );
+                    stage
+                        .set_fallback(f)
+                        .map_err(|e| RuntimeError::other(format!("internal bug: {e}")))?;
+                }
+                ("watchdog_timeout_s", ParamValue::Double(t)) => {
+                    log::info!("watchdog_timeout_s {watchdog_s} -> {t} (parameter update)");
+                    watchdog_s = t;
+                    watchdog = Duration::from_secs_f64(t);
+                    if p.realtime {
+                        tick = watchdog;
+                        health.set_watchdog(watchdog);
+                    }
+                }
+                _ => {}
+            }
+        }
         loop {
             let cmd: Command = match &input {
                 Input::Radar(sub) => match sub.take() {
@@ -302,7 +356,7 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
                 log::warn!(
                     "watchdog: no observation on {} for {} s; sending the fallback action",
                     input.topic(),
-                    p.watchdog_timeout_s
+                    watchdog_s
                 );
             }
             health.on_watchdog(!tripped);

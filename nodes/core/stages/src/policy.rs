@@ -27,6 +27,31 @@ pub struct PolicyStage {
 /// An answered (episode, step), its action and whether that was the fallback.
 type Answer = ((u32, u32), Vec<f64>, bool);
 
+/// The fallback is what the plant gets when the policy cannot act: it must be a command the
+/// actuator can take (one finite value per action, inside the action range).
+pub fn check_fallback(policy: &FrozenPolicy, fallback: &[f64]) -> Result<(), String> {
+    let m = policy.meta();
+    if fallback.len() != policy.act_dim() {
+        return Err(format!(
+            "fallback has {} values, the policy {} actions",
+            fallback.len(),
+            policy.act_dim()
+        ));
+    }
+    for (k, (&f, (&lo, &hi))) in fallback
+        .iter()
+        .zip(m.action_low.iter().zip(&m.action_high))
+        .enumerate()
+    {
+        if !(f.is_finite() && lo <= f && f <= hi) {
+            return Err(format!(
+                "fallback[{k}] = {f}: must be finite and inside the action range [{lo}, {hi}]"
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl PolicyStage {
     /// A stage for `policy`; `fallback` empty = the centre of the policy's action range.
     pub fn new(
@@ -39,27 +64,7 @@ impl PolicyStage {
         } else {
             fallback
         };
-        let m = policy.meta();
-        if fallback.len() != policy.act_dim() {
-            return Err(format!(
-                "fallback has {} values, the policy {} actions",
-                fallback.len(),
-                policy.act_dim()
-            ));
-        }
-        // The fallback is what the plant gets when the policy cannot act: it must be a command
-        // the actuator can take.
-        for (k, (&f, (&lo, &hi))) in fallback
-            .iter()
-            .zip(m.action_low.iter().zip(&m.action_high))
-            .enumerate()
-        {
-            if !(f.is_finite() && lo <= f && f <= hi) {
-                return Err(format!(
-                    "fallback[{k}] = {f}: must be finite and inside the action range [{lo}, {hi}]"
-                ));
-            }
-        }
+        check_fallback(&policy, &fallback)?;
         Ok(PolicyStage {
             action: vec![0.0; policy.act_dim()],
             policy,
@@ -122,6 +127,18 @@ impl PolicyStage {
             fallback,
             ..Command::default()
         }
+    }
+
+    /// Replaces the fallback (a run-time parameter update), checked as at start-up.
+    pub fn set_fallback(&mut self, fallback: Vec<f64>) -> Result<(), String> {
+        check_fallback(&self.policy, &fallback)?;
+        self.fallback = fallback;
+        Ok(())
+    }
+
+    /// The frozen policy.
+    pub fn policy(&self) -> &FrozenPolicy {
+        &self.policy
     }
 
     /// The fallback action.
