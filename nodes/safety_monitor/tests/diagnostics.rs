@@ -25,6 +25,36 @@ fn wait_for(d: &Subscription<DiagnosticArray>, name: &str, level: Byte) -> Diagn
     panic!("no {name} status at level {level} within 10 s");
 }
 
+/// The first status of each (name, level), in whatever reports they come, within 10 s.
+fn wait_for_all<const N: usize>(
+    d: &Subscription<DiagnosticArray>,
+    wanted: [(&str, Byte); N],
+) -> [DiagnosticStatus; N] {
+    let mut found: [Option<DiagnosticStatus>; N] = std::array::from_fn(|_| None);
+    let until = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < until && found.iter().any(Option::is_none) {
+        if let Some(a) = d.recv_timeout(Duration::from_millis(100)) {
+            for (slot, (name, level)) in found.iter_mut().zip(wanted) {
+                if slot.is_none() {
+                    *slot = a
+                        .status
+                        .iter()
+                        .find(|s| s.name == name && s.level == level)
+                        .cloned();
+                }
+            }
+        }
+    }
+    std::array::from_fn(|i| {
+        found[i].clone().unwrap_or_else(|| {
+            panic!(
+                "no {} status at level {} within 10 s",
+                wanted[i].0, wanted[i].1
+            )
+        })
+    })
+}
+
 #[test]
 fn violations_lost_states_and_a_stale_sim_are_reported() {
     let mut monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
@@ -69,20 +99,14 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
         };
         states.publish(&s).expect("publish");
     }
-    let safety = wait_for(
+    // Both may come in one report (the two states in one reporting period) or in two.
+    let [safety, lost, stale] = wait_for_all(
         &diagnostics,
-        "radar/safety_monitor: safety",
-        DiagnosticStatus::ERROR,
-    );
-    let lost = wait_for(
-        &diagnostics,
-        "radar/safety_monitor: states",
-        DiagnosticStatus::WARN,
-    );
-    let stale = wait_for(
-        &diagnostics,
-        "radar/safety_monitor: liveness",
-        DiagnosticStatus::STALE,
+        [
+            ("radar/safety_monitor: safety", DiagnosticStatus::ERROR),
+            ("radar/safety_monitor: states", DiagnosticStatus::WARN),
+            ("radar/safety_monitor: liveness", DiagnosticStatus::STALE),
+        ],
     );
     let _ = monitor.kill();
     let _ = monitor.wait();

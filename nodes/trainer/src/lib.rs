@@ -25,6 +25,9 @@ pub use run::{
     parse_overrides, peak_rss_bytes, train,
 };
 
+/// How long the node stays after training while readers of its statistics are matched.
+pub const LINGER: Duration = Duration::from_secs(1);
+
 /// Exit code: bad method, benchmark or configuration.
 pub const EXIT_CONFIG: u8 = 50;
 /// Exit code: training or writing the run's outputs failed.
@@ -184,6 +187,14 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
         },
     )
     .map_err(|e| RuntimeError::fault(EXIT_TRAIN, format!("{e:#}")))?;
+    // The last statistics may still be in the writer's queue: give them time to reach the
+    // matched readers before the participant goes (ros2-client offers no acknowledgment wait).
+    if stats.subscription_count() > 0 {
+        let until = std::time::Instant::now() + LINGER;
+        while std::time::Instant::now() < until && node.ok() {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
     match outcome {
         Outcome::Finished { summary, recorded } => {
             log::info!(
