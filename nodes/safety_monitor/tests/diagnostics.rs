@@ -25,9 +25,50 @@ fn wait_for(d: &Subscription<DiagnosticArray>, name: &str, level: Byte) -> Diagn
     panic!("no {name} status at level {level} within 10 s");
 }
 
+/// The first status of each (name, level), in whatever reports they come, within 10 s.
+fn wait_for_all<const N: usize>(
+    d: &Subscription<DiagnosticArray>,
+    wanted: [(&str, Byte); N],
+) -> [DiagnosticStatus; N] {
+    let mut found: [Option<DiagnosticStatus>; N] = std::array::from_fn(|_| None);
+    let until = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < until && found.iter().any(Option::is_none) {
+        if let Some(a) = d.recv_timeout(Duration::from_millis(100)) {
+            for (slot, (name, level)) in found.iter_mut().zip(wanted) {
+                if slot.is_none() {
+                    *slot = a
+                        .status
+                        .iter()
+                        .find(|s| s.name == name && s.level == level)
+                        .cloned();
+                }
+            }
+        }
+    }
+    std::array::from_fn(|i| {
+        found[i].clone().unwrap_or_else(|| {
+            panic!(
+                "no {} status at level {} within 10 s",
+                wanted[i].0, wanted[i].1
+            )
+        })
+    })
+}
+
+/// The monitor process, killed when dropped: also when an assertion fails first, so that no
+/// monitor outlives the test and reports into a later run's domain.
+struct Monitor(std::process::Child);
+
+impl Drop for Monitor {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 #[test]
 fn violations_lost_states_and_a_stale_sim_are_reported() {
-    let mut monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
+    let monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
         .args([
             "--ros-args",
             "-p",
@@ -43,6 +84,7 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
         .stderr(Stdio::null())
         .spawn()
         .expect("radar-safety-monitor starts");
+    let monitor = Monitor(monitor);
     let mut node = NodeOptions::loopback("sim_stand_in", DOMAIN)
         .build()
         .expect("node");
@@ -69,23 +111,16 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
         };
         states.publish(&s).expect("publish");
     }
-    let safety = wait_for(
+    // Both may come in one report (the two states in one reporting period) or in two.
+    let [safety, lost, stale] = wait_for_all(
         &diagnostics,
-        "radar/safety_monitor: safety",
-        DiagnosticStatus::ERROR,
+        [
+            ("radar/safety_monitor: safety", DiagnosticStatus::ERROR),
+            ("radar/safety_monitor: states", DiagnosticStatus::WARN),
+            ("radar/safety_monitor: liveness", DiagnosticStatus::STALE),
+        ],
     );
-    let lost = wait_for(
-        &diagnostics,
-        "radar/safety_monitor: states",
-        DiagnosticStatus::WARN,
-    );
-    let stale = wait_for(
-        &diagnostics,
-        "radar/safety_monitor: liveness",
-        DiagnosticStatus::STALE,
-    );
-    let _ = monitor.kill();
-    let _ = monitor.wait();
+    drop(monitor);
     assert_eq!(safety.value("violated"), Some("true"), "{safety:?}");
     assert_eq!(safety.value("threshold"), Some("0.5"), "{safety:?}");
     assert_eq!(safety.value("worst_since_report"), Some("VIOLATION"));
