@@ -55,9 +55,20 @@ fn wait_for_all<const N: usize>(
     })
 }
 
+/// The monitor process, killed when dropped: also when an assertion fails first, so that no
+/// monitor outlives the test and reports into a later run's domain.
+struct Monitor(std::process::Child);
+
+impl Drop for Monitor {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 #[test]
 fn violations_lost_states_and_a_stale_sim_are_reported() {
-    let mut monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
+    let monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
         .args([
             "--ros-args",
             "-p",
@@ -73,6 +84,7 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
         .stderr(Stdio::null())
         .spawn()
         .expect("radar-safety-monitor starts");
+    let monitor = Monitor(monitor);
     let mut node = NodeOptions::loopback("sim_stand_in", DOMAIN)
         .build()
         .expect("node");
@@ -108,8 +120,7 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
             ("radar/safety_monitor: liveness", DiagnosticStatus::STALE),
         ],
     );
-    let _ = monitor.kill();
-    let _ = monitor.wait();
+    drop(monitor);
     assert_eq!(safety.value("violated"), Some("true"), "{safety:?}");
     assert_eq!(safety.value("threshold"), Some("0.5"), "{safety:?}");
     assert_eq!(safety.value("worst_since_report"), Some("VIOLATION"));
