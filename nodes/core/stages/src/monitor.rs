@@ -146,8 +146,8 @@ impl Monitor {
         self.missed_total
     }
 
-    /// A FAULT status naming a stale stage (see [`Liveness`]) or the silent sim, with the
-    /// episode's totals so far.
+    /// A FAULT status naming a stale stage (the safety monitor node's `Liveness`) or the
+    /// silent sim, with the episode's totals so far.
     pub fn stage_fault(&self, stage: &str) -> SafetyStatus {
         SafetyStatus {
             episode: self.episode.unwrap_or(0),
