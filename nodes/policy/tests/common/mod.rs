@@ -18,11 +18,11 @@ pub fn node(name: &str, args: &[String], domain: &str) -> Node {
         .expect("node")
 }
 
-/// A small linear lane-keeping policy in a temporary directory named by `tag`: (the
+/// A small linear policy for benchmark `env` in a temporary directory named by `tag`: (the
 /// directory, its `policy.json`).
-pub fn lane_policy(tag: &str) -> (PathBuf, PathBuf) {
+fn linear_policy(env: &str, tag: &str) -> (PathBuf, PathBuf) {
     let dir = std::env::temp_dir().join(format!("radar-policy-{tag}-{}", std::process::id()));
-    let env = radar_envs::build_env("lane_keeping", "").expect("env");
+    let env = radar_envs::build_env(env, "").expect("env");
     let policy = radar_policy_runtime::save_linear_test_policy(
         &dir,
         env.spec().kind.as_str(),
@@ -32,6 +32,11 @@ pub fn lane_policy(tag: &str) -> (PathBuf, PathBuf) {
     )
     .expect("policy");
     (dir, policy)
+}
+
+/// A small linear lane-keeping policy (see [`linear_policy`]).
+pub fn lane_policy(tag: &str) -> (PathBuf, PathBuf) {
+    linear_policy("lane_keeping", tag)
 }
 
 /// `-p key:=value`.
@@ -42,17 +47,7 @@ pub fn param(key: &str, value: &str) -> [String; 2] {
 /// A small linear voltage-control policy (several set-points, no steering), as
 /// [`lane_policy`].
 pub fn voltage_policy(tag: &str) -> (PathBuf, PathBuf) {
-    let dir = std::env::temp_dir().join(format!("radar-policy-{tag}-{}", std::process::id()));
-    let env = radar_envs::build_env("voltage_control", "").expect("env");
-    let policy = radar_policy_runtime::save_linear_test_policy(
-        &dir,
-        env.spec().kind.as_str(),
-        env.spec().obs_dim,
-        (&env.spec().action_low, &env.spec().action_high),
-        3,
-    )
-    .expect("policy");
-    (dir, policy)
+    linear_policy("voltage_control", tag)
 }
 
 /// The `radar-policy` binary on loopback domain `domain`, with `--ros-args`, `params`
