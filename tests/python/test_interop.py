@@ -332,5 +332,6 @@ def test_qos_overrides_let_a_reliable_reader_take_a_best_effort_sensor(start_nod
 def test_a_misspelled_qos_override_is_a_usage_error(start_node):
     node = start_node("--ros-args", "-p", "qos_overrides./radar/cmd/raw.publisher.reliability:=sometimes")
     assert node.proc.wait(timeout=20) == 2
+    node.stop()  # joins the readers of its output
     out = node.output()
     assert "qos_overrides./radar/cmd/raw.publisher.reliability" in out and "sometimes" in out, out
