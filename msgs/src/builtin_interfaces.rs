@@ -37,6 +37,14 @@ impl Time {
         }
     }
 
+    /// The wall-clock time now (the epoch when the system clock is before it).
+    pub fn now() -> Self {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+        Self::from_nanos(nanos)
+    }
+
     /// The time `seconds` from the epoch, rounded to the nanosecond (NaN maps to 0).
     pub fn from_secs_f64(seconds: f64) -> Self {
         // `as` saturates, and maps NaN to 0.

@@ -123,13 +123,7 @@ impl Validate for Params {
         }
         radar_params::check_range("ackermann_speed", self.ackermann_speed, -1e3, 1e3, "(m/s)")?;
         self.diagnostic_updater.validate()?;
-        radar_params::check_range(
-            "watchdog_timeout_s",
-            self.watchdog_timeout_s,
-            1e-3,
-            1e6,
-            "(s)",
-        )?;
+        check_watchdog(self.watchdog_timeout_s)?;
         radar_params::check_range(
             "startup_timeout_s",
             self.startup_timeout_s,
@@ -193,6 +187,11 @@ impl Input {
             Self::Array(s) => s.topic(),
         }
     }
+}
+
+/// The watchdog's timeout rule, at start-up and for a run-time update.
+fn check_watchdog(timeout_s: f64) -> Result<(), Violation> {
+    radar_params::check_range("watchdog_timeout_s", timeout_s, 1e-3, 1e6, "(s)")
 }
 
 /// The node's body.
@@ -265,8 +264,7 @@ pub fn run_node(node: &mut Node) -> Result<(), RuntimeError> {
             move |name, value| match (name, value) {
                 ("fallback", ParamValue::DoubleArray(f)) => check_fallback(&policy, f),
                 ("watchdog_timeout_s", ParamValue::Double(t)) => {
-                    radar_params::check_range("watchdog_timeout_s", *t, 1e-3, 1e6, "(s)")
-                        .map_err(|v| format!("{} = {}: {}", v.path, v.value, v.rule))
+                    check_watchdog(*t).map_err(|v| format!("{} = {}: {}", v.path, v.value, v.rule))
                 }
                 _ => Err(format!("{name} cannot change at run time")),
             },

@@ -3,11 +3,12 @@
 //! `states` status with the count, and a sim silent mid-episode a STALE `liveness` status
 //! naming it. Every wait bounded.
 
-use std::process::{Command as Process, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use radar_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus};
 use radar_msgs::{Byte, PlantState, topics};
+use radar_node_runtime::env::loopback_command;
 use radar_node_runtime::{NodeOptions, Subscription};
 
 const DOMAIN: &str = "224";
@@ -68,7 +69,7 @@ impl Drop for Monitor {
 
 #[test]
 fn violations_lost_states_and_a_stale_sim_are_reported() {
-    let monitor = Process::new(env!("CARGO_BIN_EXE_radar-safety-monitor"))
+    let monitor = loopback_command(env!("CARGO_BIN_EXE_radar-safety-monitor"), DOMAIN)
         .args([
             "--ros-args",
             "-p",
@@ -77,9 +78,6 @@ fn violations_lost_states_and_a_stale_sim_are_reported() {
             "stale_timeout_s:=0.5",
         ])
         .args(["-p", "diagnostic_updater.period:=0.2"])
-        .env("ROS_DOMAIN_ID", DOMAIN)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

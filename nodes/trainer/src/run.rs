@@ -157,17 +157,11 @@ pub fn peak_rss_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
-
 /// One update as a `radar_msgs/TrainingStats`, stamped with the wall-clock time.
 pub fn training_stats(s: &UpdateStats, method: Method) -> TrainingStats {
     TrainingStats {
         header: radar_msgs::std_msgs::Header {
-            stamp: radar_msgs::builtin_interfaces::Time::from_nanos(now_ns() as i64),
+            stamp: radar_msgs::builtin_interfaces::Time::now(),
             frame_id: String::new(),
         },
         iteration: s.iteration as u32,

@@ -481,7 +481,7 @@ impl Node {
                 }
                 latest.clone()
             }
-            None => wall_time(),
+            None => Time::now(),
         }
     }
 
@@ -656,14 +656,6 @@ impl Drop for Node {
     fn drop(&mut self) {
         logging::detach_rosout(self.id);
     }
-}
-
-fn wall_time() -> Time {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
-        .unwrap_or(0);
-    Time::from_nanos(nanos)
 }
 
 /// A CDR payload after its 4-byte encapsulation header. Serialized as a tuple of bytes, which

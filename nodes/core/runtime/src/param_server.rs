@@ -107,13 +107,6 @@ fn from_raw(r: raw::ParameterValue) -> Result<ParamValue, &'static str> {
     })
 }
 
-fn now() -> ros2_client::builtin_interfaces::Time {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
-    ros2_client::builtin_interfaces::Time::from_nanos(nanos)
-}
-
 fn parameter(name: &str, value: &ParamValue) -> raw::Parameter {
     raw::Parameter {
         name: name.to_owned(),
@@ -145,7 +138,9 @@ impl Store {
         let events = self.events.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(events) = events.as_ref() {
             let event = raw::ParameterEvent {
-                stamp: now(),
+                stamp: ros2_client::builtin_interfaces::Time::from_nanos(
+                    radar_msgs::builtin_interfaces::Time::now().as_nanos(),
+                ),
                 node: self.fqn.clone(),
                 new_parameters: new,
                 changed_parameters: changed,

@@ -63,16 +63,14 @@ pub fn spawn_policy(domain: &str, tag: &str, params: &[&str], remaps: &[&str]) -
         args.extend(["-r".to_owned(), (*r).to_owned()]);
     }
     let stderr = std::fs::File::create(&log).expect("log file");
-    let process = std::process::Command::new(env!("CARGO_BIN_EXE_radar-policy"))
-        .args(&args)
-        .env("ROS_DOMAIN_ID", domain)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_LOCALHOST_ONLY")
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .stderr(stderr)
-        .spawn()
-        .expect("radar-policy starts");
+    let process =
+        radar_node_runtime::env::loopback_command(env!("CARGO_BIN_EXE_radar-policy"), domain)
+            .args(&args)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .expect("radar-policy starts");
     Child { process, log }
 }
 
