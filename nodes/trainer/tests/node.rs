@@ -163,3 +163,57 @@ fn a_trainer_without_a_run_directory_is_a_usage_error_naming_the_parameter() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("out"), "{err}");
 }
+
+/// The recorded final evaluation (played through the graph's stages into the bag) is exactly
+/// the in-process one `Trainer::evaluate` gives without a bag: same summary numbers.
+#[test]
+fn the_recorded_evaluation_equals_the_in_process_one() {
+    let base = std::env::temp_dir().join(format!("radar-trainer-eval-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let run = |name: &str, record: bool| {
+        let params = Params {
+            env: "lane_keeping".into(),
+            method: "ppo".into(),
+            steps: 2048,
+            seed: 5,
+            set: ["hidden=[32, 32]", "epochs=1", "eval_episodes=3"]
+                .map(String::from)
+                .to_vec(),
+            out: base.join(name).display().to_string(),
+            record: if record {
+                base.join(format!("{name}-bag")).display().to_string()
+            } else {
+                String::new()
+            },
+            record_every: 0,
+            ..Params::default()
+        };
+        let opts = params.options().expect("options");
+        match radar_trainer_node::train(&opts, &|| false, &mut |_| {}, &mut |_| Ok(()))
+            .expect("train")
+        {
+            Outcome::Finished { summary, .. } => summary,
+            other => panic!("{other:?}"),
+        }
+    };
+    let (plain, recorded) = (run("plain", false), run("recorded", true));
+    assert_eq!((plain.steps, recorded.steps), (2048, 2048));
+    assert_eq!(recorded.nominal_episodes, 3);
+    assert_eq!(
+        (
+            plain.nominal_return_mean,
+            plain.nominal_return_std,
+            plain.nominal_return_min,
+            plain.nominal_cost_mean,
+            plain.nominal_per_step_violation_rate,
+        ),
+        (
+            recorded.nominal_return_mean,
+            recorded.nominal_return_std,
+            recorded.nominal_return_min,
+            recorded.nominal_cost_mean,
+            recorded.nominal_per_step_violation_rate,
+        )
+    );
+    let _ = std::fs::remove_dir_all(&base);
+}
