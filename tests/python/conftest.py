@@ -26,9 +26,13 @@ import cargo_artifacts  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 WAIT_S = 20.0
 
-# Domains 40..220: a per-process base keeps two concurrent runs on this machine apart.
-_DOMAIN_BASE = 40 + (os.getpid() % 12) * 15
-_domains = itertools.count(_DOMAIN_BASE)
+# Domains 40..219 (the Rust tests use ids outside it; ROS_DOMAIN_ID stops at 232). A
+# per-process starting point keeps two concurrent runs on this machine apart; the ids wrap
+# inside the range, so any number of tests stays in it.
+_DOMAIN_LO, _DOMAIN_SPAN = 40, 180
+_domains = (
+    _DOMAIN_LO + (os.getpid() % 4 * 45 + i) % _DOMAIN_SPAN for i in itertools.count()
+)
 
 
 def cyclone_config(domain: int) -> str:
