@@ -12,7 +12,10 @@
 //! Every run trains from the same seed. It prints, per method, the median, lowest and highest
 //! environment steps/s over the runs, the median time relative to PPO's (when PPO is among the
 //! methods), and the median seconds in rollouts, in updates, and of the adversary's update on
-//! its own thread (it overlaps the victim's update).
+//! its own thread (it overlaps the victim's update). With a method that trains against the
+//! learned adversary among them, it also times one adversary gradient step through the Rust
+//! path that training takes and through libtorch's autograd (the reference it is checked
+//! against).
 
 use radar_envs::EnvKind;
 use radar_learn::config::{Method, TrainConfig};
@@ -126,6 +129,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 med(rs, |r| r.adversary),
             );
         }
+    }
+    if methods
+        .iter()
+        .any(|m| TrainConfig::for_method(*m).uses_adversary())
+    {
+        let (rust, torch) = radar_learn::adversary::gradient_step_milliseconds(15)?;
+        println!(
+            "adversary gradient step (lstm 2x128, 64 decisions, best of 15 x 20): \
+             Rust {rust:.2} ms, libtorch autograd {torch:.2} ms ({:.2}x)",
+            torch / rust
+        );
     }
     Ok(())
 }

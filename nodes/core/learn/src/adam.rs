@@ -22,6 +22,8 @@ use crate::LearnError;
 #[derive(Debug)]
 pub struct Adam {
     vars: Vec<Tensor>,
+    /// The variables' names, in order.
+    names: Vec<String>,
     /// Element count of each variable, in order.
     sizes: Vec<usize>,
     flat: Tensor,
@@ -56,6 +58,7 @@ impl Adam {
     /// The variables keep their values; their storage moves into the optimiser's flat buffer.
     pub fn new(mut vars: Vec<(String, Tensor)>, lr: f64) -> Result<Self, LearnError> {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let names: Vec<String> = vars.iter().map(|(n, _)| n.clone()).collect();
         let mut vars: Vec<Tensor> = vars.into_iter().map(|(_, t)| t).collect();
         let sizes: Vec<usize> = vars.iter().map(Tensor::numel).collect();
         let total: usize = sizes.iter().sum();
@@ -76,6 +79,7 @@ impl Adam {
             v: vec![0.0; total],
             zeros: vec![0.0; sizes.iter().copied().max().unwrap_or(0)],
             vars,
+            names,
             sizes,
             flat,
             t: 0,
@@ -100,13 +104,72 @@ impl Adam {
                 }
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let mut parts: Vec<&[f32]> = Vec::with_capacity(grads.len());
-        for (grad, n) in grads.iter().zip(&self.sizes) {
-            parts.push(match grad {
-                Some(g) => f32_slice(g, *n)?,
-                None => &self.zeros[..*n],
-            });
+        // The zeros leave `self` for the step (so `apply` can borrow it mutably) and always
+        // come back.
+        let zeros = std::mem::take(&mut self.zeros);
+        let sizes = self.sizes.clone();
+        let mut step = || -> Result<f64, LearnError> {
+            let mut parts: Vec<&[f32]> = Vec::with_capacity(grads.len());
+            for (grad, n) in grads.iter().zip(&sizes) {
+                parts.push(match grad {
+                    Some(g) => f32_slice(g, *n)?,
+                    None => &zeros[..*n],
+                });
+            }
+            self.apply(&parts, max_norm)
+        };
+        let norm = step();
+        self.zeros = zeros;
+        norm
+    }
+
+    /// One step from gradients already computed, in the flat buffer's layout (see
+    /// [`Adam::slot`]; `grad` has [`Adam::len`] values): clipped to global norm `max_norm`,
+    /// then the Adam update, exactly as [`Adam::step`] applies a loss's gradient. Returns the
+    /// norm before clipping.
+    pub fn step_with(&mut self, grad: &[f32], max_norm: f64) -> Result<f64, LearnError> {
+        if grad.len() != self.m.len() {
+            return Err(LearnError::Input(format!(
+                "internal bug: a gradient of {} values for {} parameters",
+                grad.len(),
+                self.m.len()
+            )));
         }
+        let mut parts: Vec<&[f32]> = Vec::with_capacity(self.sizes.len());
+        let mut off = 0;
+        for n in &self.sizes {
+            parts.push(&grad[off..off + n]);
+            off += n;
+        }
+        self.apply(&parts, max_norm)
+    }
+
+    /// The number of parameters.
+    pub(crate) fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Where variable `name` lies in the flat buffer.
+    pub fn slot(&self, name: &str) -> Option<std::ops::Range<usize>> {
+        let k = self.names.iter().position(|n| n == name)?;
+        let off: usize = self.sizes[..k].iter().sum();
+        Some(off..off + self.sizes[k])
+    }
+
+    /// The parameters' current values (the flat buffer the variables are views into).
+    pub fn params(&self) -> Result<&[f32], LearnError> {
+        let n = self.m.len();
+        if !is_flat_f32(&self.flat, n) {
+            return Err(LearnError::Input(
+                "Adam's parameter buffer is no longer a contiguous f32 CPU tensor of its size"
+                    .into(),
+            ));
+        }
+        f32_slice(&self.flat, n)
+    }
+
+    /// The clip and the update from per-variable gradients.
+    fn apply(&mut self, parts: &[&[f32]], max_norm: f64) -> Result<f64, LearnError> {
         let norm = parts.iter().map(|p| sum_of_squares(p)).sum::<f64>().sqrt();
         self.t += 1;
         let t = i32::try_from(self.t).unwrap_or(i32::MAX);

@@ -56,8 +56,8 @@ use std::path::Path;
 
 use radar_attacks::{FeasibleSet, Target};
 use radar_envs::{AnyEnv, Env, EnvParams, EnvSpec, StepInfo, VecEnv};
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Init};
@@ -68,6 +68,7 @@ use radar_policy_runtime::TensorMap;
 
 use crate::adam::Adam;
 use crate::config::{AdversaryConfig, AdversaryCritic, AdversaryKind, TrainConfig};
+use crate::lstm_grad::{Layout, LossConsts, Minibatch, Workspace};
 use crate::{LearnError, ObsNormalizer};
 
 #[derive(Debug)]
@@ -386,8 +387,15 @@ impl Adversary {
 
     /// Hidden tensors from per-member flat states (`[layer][h|c][hidden]` each).
     fn hidden_of(&self, rows: &[&[f32]]) -> Result<Hidden, LearnError> {
+        let (h, c) = self.split_hidden(rows);
+        self.hidden_tensors(&h, &c, rows.len())
+    }
+
+    /// Per-member flat states (`[layer][h|c][hidden]` each) as h and c, `[layers, batch,
+    /// hidden]` each (empty without memory).
+    fn split_hidden(&self, rows: &[&[f32]]) -> (Vec<f32>, Vec<f32>) {
         if self.hidden_len() == 0 {
-            return Ok(None);
+            return (Vec::new(), Vec::new());
         }
         let (l, hd, b) = (self.meta.layers, self.meta.hidden, rows.len());
         let mut h = vec![0f32; l * b * hd];
@@ -399,10 +407,18 @@ impl Adversary {
                 c[dst..dst + hd].copy_from_slice(&r[(2 * k + 1) * hd..(2 * k + 2) * hd]);
             }
         }
-        let shape = [l as i64, b as i64, hd as i64];
+        (h, c)
+    }
+
+    /// h and c of [`Adversary::split_hidden`] as tensors.
+    fn hidden_tensors(&self, h: &[f32], c: &[f32], b: usize) -> Result<Hidden, LearnError> {
+        if self.hidden_len() == 0 {
+            return Ok(None);
+        }
+        let shape = [self.meta.layers as i64, b as i64, self.meta.hidden as i64];
         Ok(Some((
-            Tensor::from_slice(&h).f_view(shape)?,
-            Tensor::from_slice(&c).f_view(shape)?,
+            Tensor::from_slice(h).f_view(shape)?,
+            Tensor::from_slice(c).f_view(shape)?,
         )))
     }
 
@@ -569,6 +585,10 @@ pub(crate) struct Decision {
     reward: f64,
     truncated: bool,
     boot: f32,
+    /// The correlation length of the decision's episode (0 in checkpoints written before
+    /// per-episode lengths: the run's fixed `corr_len`).
+    #[serde(default)]
+    corr_len: usize,
 }
 
 /// The learner's non-tensor state (checkpointed as JSON).
@@ -585,6 +605,10 @@ pub(crate) struct LearnerState {
     completed: Vec<Vec<Decision>>,
     /// Running statistics of the critic's targets (`adversary.value_norm`).
     ret_norm: ObsNormalizer,
+    /// Each member's correlation length in its current episode (`adversary.corr_lens`;
+    /// empty when every episode uses `corr_len`).
+    #[serde(default)]
+    corr: Vec<usize>,
 }
 
 /// Statistics of one adversary update.
@@ -615,7 +639,11 @@ pub struct AdversaryStats {
 /// PPO settings the adversary shares with the victim.
 #[derive(Debug, Clone)]
 struct PpoParams {
+    /// The per-step discount γ (a decision held for L steps is discounted by γ^L).
     gamma: f64,
+    /// The fixed correlation length, and the lengths drawn per episode (empty: fixed).
+    corr_len: usize,
+    corr_lens: Vec<usize>,
     lambda: f64,
     clip: f64,
     max_grad_norm: f64,
@@ -633,11 +661,53 @@ struct PpoParams {
 pub(crate) struct AdversaryLearner {
     adv: Adversary,
     adam: Adam,
+    /// The Rust loss and gradient ([`crate::lstm_grad`]) for `lstm` with a separate critic
+    /// (the default); `None`: libtorch's autograd.
+    fast: Option<FastGrad>,
     ppo: PpoParams,
     n: usize,
     st: LearnerState,
     reward_sum: f64,
     reward_steps: usize,
+}
+
+#[derive(Debug)]
+struct FastGrad {
+    layout: Layout,
+    ws: Workspace,
+    grad: Vec<f32>,
+}
+
+impl FastGrad {
+    /// The Rust path for `adv` with optimiser `adam`, when it applies to the network.
+    fn for_network(adv: &Adversary, adam: &Adam) -> Result<Option<Self>, LearnError> {
+        let m = &adv.meta;
+        if m.kind != AdversaryKind::Lstm || !m.separate_critic() {
+            return Ok(None);
+        }
+        let layout = Layout::new(
+            |name| adam.slot(name),
+            adam.len(),
+            m.input_dim(),
+            m.hidden,
+            m.layers,
+            m.xi_dim,
+        )
+        .map_err(|e| LearnError::Input(format!("internal bug: adversary layout: {e}")))?;
+        Ok(Some(FastGrad {
+            layout,
+            ws: Workspace::default(),
+            grad: vec![0.0; adam.len()],
+        }))
+    }
+}
+
+/// The terms of [`AdversaryLearner::torch_loss`].
+struct TorchLoss {
+    total: Tensor,
+    policy: Tensor,
+    value: Tensor,
+    approx_kl: Tensor,
 }
 
 struct Batch {
@@ -660,6 +730,7 @@ impl AdversaryLearner {
         let a = &cfg.adversary;
         let adv = Adversary::new(a, spec, seed.wrapping_add(0x5eed) as i64)?;
         let adam = Adam::new(adv.named_vars(), a.lr)?;
+        let fast = FastGrad::for_network(&adv, &adam)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(u64::MAX - 1);
         let (hl, ad, xd) = (adv.hidden_len(), adv.meta.act_dim, adv.meta.xi_dim);
@@ -670,7 +741,9 @@ impl AdversaryLearner {
         };
         Ok(AdversaryLearner {
             ppo: PpoParams {
-                gamma: cfg.gamma.powi(a.corr_len.min(10_000) as i32),
+                gamma: cfg.gamma,
+                corr_len: a.corr_len,
+                corr_lens: a.corr_lens.clone(),
                 lambda: cfg.gae_lambda,
                 clip: cfg.clip_range,
                 max_grad_norm: cfg.max_grad_norm,
@@ -694,9 +767,15 @@ impl AdversaryLearner {
                 pending: vec![None; n],
                 completed: vec![Vec::new(); n],
                 ret_norm: ObsNormalizer::new(1, 1e9)?,
+                corr: if a.corr_lens.is_empty() {
+                    Vec::new()
+                } else {
+                    vec![a.corr_len; n]
+                },
             },
             adv,
             adam,
+            fast,
             reward_sum: 0.0,
             reward_steps: 0,
         })
@@ -711,6 +790,21 @@ impl AdversaryLearner {
         } else {
             (0.0, 1.0)
         }
+    }
+
+    /// Member `i`'s correlation length in its current episode.
+    fn corr_len_of(&self, i: usize) -> usize {
+        self.st.corr.get(i).copied().unwrap_or(self.ppo.corr_len)
+    }
+
+    /// The discount of decision `d`'s successor: γ^L for the L steps it was held.
+    fn decision_gamma(&self, d: &Decision) -> f64 {
+        let l = if d.corr_len == 0 {
+            self.ppo.corr_len
+        } else {
+            d.corr_len
+        };
+        self.ppo.gamma.powi(l.min(10_000) as i32)
     }
 
     /// Mean of exp(log_std), in units of ε.
@@ -745,9 +839,19 @@ impl AdversaryLearner {
     /// Decides for the members at a multiple of L (`ts` = steps taken in their episode);
     /// `states` is `n × state_dim`.
     pub(crate) fn decide(&mut self, states: &[f64], ts: &[usize]) -> Result<(), LearnError> {
-        let l = self.adv.meta.corr_len;
         let sd = self.adv.meta.state_dim;
-        let rows: Vec<usize> = (0..self.n).filter(|&i| ts[i].is_multiple_of(l)).collect();
+        if !self.ppo.corr_lens.is_empty() {
+            self.st.corr.resize(self.n, self.ppo.corr_len);
+            for (l, &t) in self.st.corr.iter_mut().zip(ts) {
+                if t == 0 {
+                    let k = self.st.rng.random_range(0..self.ppo.corr_lens.len());
+                    *l = self.ppo.corr_lens[k];
+                }
+            }
+        }
+        let rows: Vec<usize> = (0..self.n)
+            .filter(|&i| ts[i].is_multiple_of(self.corr_len_of(i)))
+            .collect();
         if rows.is_empty() {
             return Ok(());
         }
@@ -817,6 +921,7 @@ impl AdversaryLearner {
                 reward: 0.0,
                 truncated: false,
                 boot: 0.0,
+                corr_len: self.corr_len_of(i),
             });
         }
         Ok(())
@@ -926,21 +1031,29 @@ impl AdversaryLearner {
         out
     }
 
-    fn batch(
+    /// The decisions of `chunks` as one time-major minibatch, with advantages `adv` and
+    /// critic targets `ret` (per member and decision).
+    fn minibatch(
         &self,
         chunks: &[(usize, usize, usize)],
         adv: &[Vec<f64>],
         ret: &[Vec<f64>],
-    ) -> Result<Batch, LearnError> {
+    ) -> Minibatch {
         let s = chunks.iter().map(|c| c.2).max().unwrap_or(1);
         let b = chunks.len();
         let (ind, xd) = (self.adv.meta.input_dim(), self.adv.meta.xi_dim);
-        let mut input = vec![0f32; s * b * ind];
-        let mut u = vec![0f32; s * b * xd];
-        let mut logp = vec![0f32; s * b];
-        let mut mask = vec![0f32; s * b];
-        let mut a = vec![0f32; s * b];
-        let mut r = vec![0f32; s * b];
+        let mut mb = Minibatch {
+            s,
+            b,
+            input: vec![0f32; s * b * ind],
+            u: vec![0f32; s * b * xd],
+            logp: vec![0f32; s * b],
+            mask: vec![0f32; s * b],
+            adv: vec![0f32; s * b],
+            ret: vec![0f32; s * b],
+            h0: Vec::new(),
+            c0: Vec::new(),
+        };
         let mut h0 = Vec::with_capacity(b);
         for (j, &(i, start, len)) in chunks.iter().enumerate() {
             let ds = &self.st.completed[i];
@@ -948,23 +1061,39 @@ impl AdversaryLearner {
             for t in 0..len {
                 let d = &ds[start + t];
                 let k = t * b + j;
-                input[k * ind..(k + 1) * ind].copy_from_slice(&d.input);
-                u[k * xd..(k + 1) * xd].copy_from_slice(&d.u);
-                logp[k] = d.logp;
-                mask[k] = 1.0;
-                a[k] = adv[i][start + t] as f32;
-                r[k] = ret[i][start + t] as f32;
+                mb.input[k * ind..(k + 1) * ind].copy_from_slice(&d.input);
+                mb.u[k * xd..(k + 1) * xd].copy_from_slice(&d.u);
+                mb.logp[k] = d.logp;
+                mb.mask[k] = 1.0;
+                mb.adv[k] = adv[i][start + t] as f32;
+                mb.ret[k] = ret[i][start + t] as f32;
             }
         }
-        let (s64, b64) = (s as i64, b as i64);
+        (mb.h0, mb.c0) = self.adv.split_hidden(&h0);
+        mb
+    }
+
+    fn batch(
+        &self,
+        chunks: &[(usize, usize, usize)],
+        adv: &[Vec<f64>],
+        ret: &[Vec<f64>],
+    ) -> Result<Batch, LearnError> {
+        self.batch_tensors(&self.minibatch(chunks, adv, ret))
+    }
+
+    /// A minibatch as libtorch tensors.
+    fn batch_tensors(&self, mb: &Minibatch) -> Result<Batch, LearnError> {
+        let (s, b) = (mb.s as i64, mb.b as i64);
+        let (ind, xd) = (self.adv.meta.input_dim(), self.adv.meta.xi_dim);
         Ok(Batch {
-            input: Tensor::from_slice(&input).f_view([s64, b64, ind as i64])?,
-            u: Tensor::from_slice(&u).f_view([s64, b64, xd as i64])?,
-            logp: Tensor::from_slice(&logp).f_view([s64, b64])?,
-            mask: Tensor::from_slice(&mask).f_view([s64, b64])?,
-            hidden: self.adv.hidden_of(&h0)?,
-            adv: Tensor::from_slice(&a).f_view([s64, b64])?,
-            ret: Tensor::from_slice(&r).f_view([s64, b64])?,
+            input: Tensor::from_slice(&mb.input).f_view([s, b, ind as i64])?,
+            u: Tensor::from_slice(&mb.u).f_view([s, b, xd as i64])?,
+            logp: Tensor::from_slice(&mb.logp).f_view([s, b])?,
+            mask: Tensor::from_slice(&mb.mask).f_view([s, b])?,
+            hidden: self.adv.hidden_tensors(&mb.h0, &mb.c0, mb.b)?,
+            adv: Tensor::from_slice(&mb.adv).f_view([s, b])?,
+            ret: Tensor::from_slice(&mb.ret).f_view([s, b])?,
         })
     }
 
@@ -975,7 +1104,7 @@ impl AdversaryLearner {
 
     /// GAE per member over the completed decisions with `values`.
     fn gae(&self, values: &[Vec<f64>]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-        let (g, lam) = (self.ppo.gamma, self.ppo.lambda);
+        let lam = self.ppo.lambda;
         let mut advs = Vec::with_capacity(self.n);
         let mut rets = Vec::with_capacity(self.n);
         for (i, ds) in self.st.completed.iter().enumerate() {
@@ -997,6 +1126,7 @@ impl AdversaryLearner {
                 } else {
                     next_adv
                 };
+                let g = self.decision_gamma(d);
                 let delta = d.reward + g * next_val - values[i][k];
                 next_adv = delta + g * lam * carry;
                 adv[k] = next_adv;
@@ -1006,6 +1136,74 @@ impl AdversaryLearner {
             rets.push(ret);
         }
         (advs, rets)
+    }
+
+    /// The critic's values of every completed decision (in return units, per member) through
+    /// the Rust path; `None` when the network takes libtorch's. The separate critic has no
+    /// memory, so each decision's value comes from its input alone.
+    fn fast_values(&mut self) -> Result<Option<Vec<Vec<f64>>>, LearnError> {
+        let scale = self.ret_scale();
+        let Some(f) = self.fast.as_mut() else {
+            return Ok(None);
+        };
+        let ind = self.adv.meta.input_dim();
+        let inputs: Vec<f32> = self
+            .st
+            .completed
+            .iter()
+            .flatten()
+            .flat_map(|d| d.input.iter().copied())
+            .collect();
+        let v =
+            f.ws.values(self.adam.params()?, &f.layout, &inputs, inputs.len() / ind);
+        let mut it = v.iter();
+        Ok(Some(
+            self.st
+                .completed
+                .iter()
+                .map(|ds| {
+                    ds.iter()
+                        .map(|_| {
+                            // Rounded through f32 as the rollout's stored values are.
+                            let v = it.next().copied().unwrap_or(0.0);
+                            f64::from(in_return_units(scale, v))
+                        })
+                        .collect()
+                })
+                .collect(),
+        ))
+    }
+
+    /// The minibatch loss through libtorch (autograd): the masked clipped surrogate, the
+    /// critic's masked squared error and the entropy bonus of the log-std.
+    fn torch_loss(&self, bt: &Batch) -> Result<TorchLoss, LearnError> {
+        let clip = self.ppo.clip;
+        let (mean_u, v) = self.forward_seq(bt)?;
+        let ls = &self.adv.log_std;
+        let z = bt.u.f_sub(&mean_u)?.f_div(&ls.f_exp()?)?;
+        let lp = ((z.f_square()? * -0.5).f_sub(ls)? - 0.5 * (2.0 * std::f64::consts::PI).ln())
+            .f_sum_dim_intlist(-1, false, Kind::Float)?;
+        let msum = bt.mask.f_sum(Kind::Float)?;
+        let masked = |x: &Tensor| -> Result<Tensor, LearnError> {
+            Ok(x.f_mul(&bt.mask)?.f_sum(Kind::Float)?.f_div(&msum)?)
+        };
+        let log_ratio = lp.f_sub(&bt.logp)?.f_mul(&bt.mask)?;
+        let ratio = log_ratio.f_exp()?;
+        let s1 = ratio.f_mul(&bt.adv)?;
+        let s2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)?.f_mul(&bt.adv)?;
+        let policy = masked(&s1.f_minimum(&s2)?)?.f_neg()?;
+        let value = masked(&v.f_sub(&bt.ret)?.f_square()?)?;
+        let mut total = &policy + &value * self.ppo.vf_coef;
+        if self.ppo.ent_coef > 0.0 {
+            total -= ls.f_sum(Kind::Float)? * self.ppo.ent_coef;
+        }
+        let approx_kl = tch::no_grad(|| masked(&(ratio.f_sub_scalar(1.0)? - &log_ratio)))?;
+        Ok(TorchLoss {
+            total,
+            policy,
+            value,
+            approx_kl,
+        })
     }
 
     /// N_adv PPO phases on the decisions completed since the last update.
@@ -1043,6 +1241,8 @@ impl AdversaryLearner {
                     .iter()
                     .map(|ds| ds.iter().map(|d| f64::from(d.value)).collect())
                     .collect()
+            } else if let Some(v) = self.fast_values()? {
+                v
             } else {
                 let bt = self.batch(&chunks, &zeros, &zeros)?;
                 let (_, v) = tch::no_grad(|| self.forward_seq(&bt))?;
@@ -1083,34 +1283,31 @@ impl AdversaryLearner {
                 order.shuffle(&mut self.st.rng);
                 for mb in self.minibatches(&chunks, &order) {
                     let sel: Vec<(usize, usize, usize)> = mb.iter().map(|&k| chunks[k]).collect();
-                    let bt = self.batch(&sel, &advs, &rets)?;
-                    let (mean_u, v) = self.forward_seq(&bt)?;
-                    let ls = &self.adv.log_std;
-                    let z = bt.u.f_sub(&mean_u)?.f_div(&ls.f_exp()?)?;
-                    let lp = ((z.f_square()? * -0.5).f_sub(ls)?
-                        - 0.5 * (2.0 * std::f64::consts::PI).ln())
-                    .f_sum_dim_intlist(-1, false, Kind::Float)?;
-                    let msum = bt.mask.f_sum(Kind::Float)?;
-                    let masked = |x: &Tensor| -> Result<Tensor, LearnError> {
-                        Ok(x.f_mul(&bt.mask)?.f_sum(Kind::Float)?.f_div(&msum)?)
-                    };
-                    let log_ratio = lp.f_sub(&bt.logp)?.f_mul(&bt.mask)?;
-                    let ratio = log_ratio.f_exp()?;
-                    let s1 = ratio.f_mul(&bt.adv)?;
-                    let s2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)?.f_mul(&bt.adv)?;
-                    let policy_loss = masked(&s1.f_minimum(&s2)?)?.f_neg()?;
-                    let value_loss = masked(&v.f_sub(&bt.ret)?.f_square()?)?;
-                    let mut loss = &policy_loss + &value_loss * self.ppo.vf_coef;
-                    if self.ppo.ent_coef > 0.0 {
-                        loss -= ls.f_sum(Kind::Float)? * self.ppo.ent_coef;
+                    if self.fast.is_some() {
+                        let mb = self.minibatch(&sel, &advs, &rets);
+                        let k = LossConsts {
+                            clip: clip as f32,
+                            vf_coef: self.ppo.vf_coef as f32,
+                            ent_coef: self.ppo.ent_coef as f32,
+                        };
+                        let Some(f) = self.fast.as_mut() else {
+                            continue;
+                        };
+                        let params = self.adam.params()?;
+                        let losses = f.ws.loss_and_grad(params, &f.layout, &mb, k, &mut f.grad);
+                        self.adam.step_with(&f.grad, self.ppo.max_grad_norm)?;
+                        pl += losses.policy;
+                        vl += losses.value;
+                        kl += losses.approx_kl;
+                        count += 1.0;
+                        continue;
                     }
-                    self.adam.step(&loss, self.ppo.max_grad_norm)?;
-                    pl += policy_loss.f_double_value(&[])?;
-                    vl += value_loss.f_double_value(&[])?;
-                    kl += tch::no_grad(|| -> Result<f64, LearnError> {
-                        let k = masked(&(ratio.f_sub_scalar(1.0)? - &log_ratio))?;
-                        Ok(k.f_double_value(&[])?)
-                    })?;
+                    let bt = self.batch(&sel, &advs, &rets)?;
+                    let l = self.torch_loss(&bt)?;
+                    self.adam.step(&l.total, self.ppo.max_grad_norm)?;
+                    pl += l.policy.f_double_value(&[])?;
+                    vl += l.value.f_double_value(&[])?;
+                    kl += l.approx_kl.f_double_value(&[])?;
                     count += 1.0;
                 }
             }
@@ -1315,3 +1512,243 @@ pub fn train_adversary(
 
 /// Default training length of a fresh evaluation adversary (SPEC §4).
 pub const DEFAULT_ADVERSARY_STEPS: u64 = 200_000;
+
+/// A learner of the default `lstm` adversary on lane keeping (4 environments, seed 3, entropy
+/// bonus 0.01) with `rollout` steps of decisions completed against a victim that steers
+/// against the offset: the fixture of the gradient check and of the gradient-step timings.
+fn learner_with_decisions(rollout: usize) -> Result<AdversaryLearner, LearnError> {
+    let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
+    cfg.ent_coef = 0.01;
+    learner_rolled_out(&cfg, rollout)
+}
+
+/// [`learner_with_decisions`] with the settings of `cfg`.
+fn learner_rolled_out(cfg: &TrainConfig, rollout: usize) -> Result<AdversaryLearner, LearnError> {
+    let params = EnvParams::defaults(radar_envs::EnvKind::LaneKeeping);
+    let n = 4;
+    let mut venv = VecEnv::new(n, 3, |_| params.make(false));
+    let spec = venv.envs()[0].spec().clone();
+    let mut learner = AdversaryLearner::new(cfg, &spec, n, 3)?;
+    let mut obs = venv.reset().to_vec();
+    let (od, ad) = (spec.obs_dim, spec.act_dim);
+    let mut out = MemberStep::default();
+    for _ in 0..rollout {
+        let (states, ts) = member_states(&venv);
+        learner.decide(&states, &ts)?;
+        let mut actions = vec![0.0; n * ad];
+        let mut xis = Vec::new();
+        for i in 0..n {
+            actions[i * ad] = -0.3 * obs[i * od];
+            let nominal = radar_attacks::nominal(&spec, Target::Actuator, &[], &actions[i * ad..]);
+            xis.extend(learner.xi_for(i, &nominal));
+        }
+        step_members(&mut venv, &actions, Some(&xis), &mut out)?;
+        learner.observe_step(&out.info, &actions, &out.final_states)?;
+        obs.copy_from_slice(&out.obs);
+    }
+    Ok(learner)
+}
+
+/// Milliseconds per adversary gradient step on one 64-decision minibatch (four chunks of 16)
+/// of the default `lstm` adversary, best of `rounds` runs of 20 steps each, taken in turn:
+/// (the Rust loss and gradient, libtorch's forward and autograd). The figure behind the
+/// README's comparison (`cargo run --release -p radar-learn --example throughput`).
+pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64), LearnError> {
+    crate::torch_single_thread();
+    let learner = learner_with_decisions(64)?;
+    let chunks = learner.chunks();
+    let sel: Vec<_> = chunks.iter().take(4).copied().collect();
+    let half: Vec<Vec<f64>> = learner
+        .st
+        .completed
+        .iter()
+        .map(|d| vec![0.5; d.len()])
+        .collect();
+    let mb = learner.minibatch(&sel, &half, &half);
+    let Some(f) = learner.fast.as_ref() else {
+        return Err(LearnError::Input(
+            "internal bug: the default adversary has no Rust gradient path".into(),
+        ));
+    };
+    let mut ws = Workspace::default();
+    let mut grad = vec![0f32; f.layout.total];
+    let k = LossConsts {
+        clip: learner.ppo.clip as f32,
+        vf_coef: learner.ppo.vf_coef as f32,
+        ent_coef: learner.ppo.ent_coef as f32,
+    };
+    let p = learner.adam.params()?.to_vec();
+    let vars: Vec<Tensor> = learner
+        .adv
+        .named_vars()
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
+    let (mut rust, mut torch) = (f64::MAX, f64::MAX);
+    for _ in 0..rounds.max(1) {
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            ws.loss_and_grad(&p, &f.layout, &mb, k, &mut grad);
+        }
+        rust = rust.min(t.elapsed().as_secs_f64() * 50.0);
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            let l = learner.torch_loss(&learner.batch_tensors(&mb)?)?;
+            Tensor::f_run_backward(&[&l.total], &vars, false, false)?;
+        }
+        torch = torch.min(t.elapsed().as_secs_f64() * 50.0);
+    }
+    Ok((rust, torch))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "test: a failed unwrap is a failed test")]
+    use super::*;
+
+    #[test]
+    fn the_rust_loss_and_gradient_equal_libtorchs_autograd() {
+        let learner = learner_with_decisions(45).unwrap();
+        assert!(
+            learner.fast.is_some(),
+            "the default adversary takes the Rust path"
+        );
+        let chunks = learner.chunks();
+        // Three full chunks and the short last ones: padding and masks are exercised.
+        assert!(chunks.iter().any(|c| c.2 < 16) && chunks.iter().any(|c| c.2 == 16));
+        let shape: Vec<Vec<f64>> = learner
+            .st
+            .completed
+            .iter()
+            .map(|d| vec![0.0; d.len()])
+            .collect();
+        let wave = |scale: f64, phase: f64| -> Vec<Vec<f64>> {
+            shape
+                .iter()
+                .enumerate()
+                .map(|(i, d)| {
+                    (0..d.len())
+                        .map(|k| scale * ((i * 31 + k) as f64 * 0.7 + phase).sin())
+                        .collect()
+                })
+                .collect()
+        };
+        let (adv, ret) = (wave(1.3, 0.0), wave(2.0, 1.0));
+        let mut mb = learner.minibatch(&chunks, &adv, &ret);
+        // Behaviour log-likelihoods moved so that the ratios fall inside and on both sides of
+        // the clip range.
+        for (k, lp) in mb.logp.iter_mut().enumerate() {
+            *lp += 0.4 * ((k as f32) * 1.3).sin();
+        }
+        let bt = learner.batch_tensors(&mb).unwrap();
+        let l = learner.torch_loss(&bt).unwrap();
+        let vars = learner.adv.named_vars();
+        let tensors: Vec<Tensor> = vars.iter().map(|(_, t)| t.shallow_clone()).collect();
+        let grads = Tensor::f_run_backward(&[&l.total], &tensors, false, false).unwrap();
+
+        let mut ws = Workspace::default();
+        let f = learner.fast.as_ref().unwrap();
+        let mut grad = vec![0f32; f.layout.total];
+        let k = LossConsts {
+            clip: learner.ppo.clip as f32,
+            vf_coef: learner.ppo.vf_coef as f32,
+            ent_coef: learner.ppo.ent_coef as f32,
+        };
+        let losses = ws.loss_and_grad(learner.adam.params().unwrap(), &f.layout, &mb, k, &mut grad);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * b.abs().max(1e-3);
+        let want_pl = l.policy.f_double_value(&[]).unwrap();
+        let want_vl = l.value.f_double_value(&[]).unwrap();
+        let want_kl = l.approx_kl.f_double_value(&[]).unwrap();
+        assert!(
+            close(losses.policy, want_pl),
+            "{} vs {want_pl}",
+            losses.policy
+        );
+        assert!(
+            close(losses.value, want_vl),
+            "{} vs {want_vl}",
+            losses.value
+        );
+        assert!(
+            close(losses.approx_kl, want_kl),
+            "{} vs {want_kl}",
+            losses.approx_kl
+        );
+        assert!(want_kl > 1e-3, "the ratios moved: kl {want_kl}");
+        for ((name, _), g) in vars.iter().zip(&grads) {
+            let want: Vec<f32> = Vec::try_from(&g.f_flatten(0, -1).unwrap()).unwrap();
+            let got = &grad[learner.adam.slot(name).unwrap()];
+            let scale = want.iter().fold(0f32, |m, x| m.max(x.abs()));
+            assert!(scale > 0.0, "{name}: a zero gradient checks nothing");
+            let worst = want
+                .iter()
+                .zip(got)
+                .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+            assert!(
+                worst <= 2e-4 * scale,
+                "{name}: worst difference {worst:e} against a largest gradient of {scale:e}"
+            );
+        }
+        // The critic's values as the libtorch sequence pass gives them.
+        let (_, v) = tch::no_grad(|| learner.forward_seq(&bt)).unwrap();
+        let v = to_vec(&v).unwrap();
+        let n = mb.s * mb.b;
+        let got = ws.values(learner.adam.params().unwrap(), &f.layout, &mb.input, n);
+        for (a, b) in got.iter().zip(&v) {
+            assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn per_episode_lengths_are_drawn_from_the_list_and_discount_by_their_hold() {
+        let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
+        cfg.adversary.corr_lens = vec![1, 10];
+        // Five lane episodes (200 steps each) per member.
+        let learner = learner_rolled_out(&cfg, 1000).unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for ds in &learner.st.completed {
+            let mut k = 0;
+            while k < ds.len() {
+                // One episode: every decision carries the episode's length, and an episode of
+                // length L decides every L steps.
+                let l = ds[k].corr_len;
+                seen.insert(l);
+                let end = (k + 1..ds.len()).find(|&j| ds[j].first).unwrap_or(ds.len());
+                assert!(ds[k..end].iter().all(|d| d.corr_len == l));
+                if end < ds.len() {
+                    assert_eq!(
+                        end - k,
+                        200usize.div_ceil(l),
+                        "decisions of an L = {l} episode"
+                    );
+                }
+                let g = learner.decision_gamma(&ds[k]);
+                assert!((g - 0.99f64.powi(l as i32)).abs() < 1e-12);
+                k = end;
+            }
+        }
+        assert_eq!(seen, [1, 10].into_iter().collect(), "both lengths drawn");
+        // The default draws nothing: every decision at the fixed L, and the same stream of
+        // decisions as before the list existed.
+        let fixed = learner_with_decisions(40).unwrap();
+        assert!(fixed.st.corr.is_empty());
+        assert!(fixed.st.completed.iter().flatten().all(|d| d.corr_len == 1));
+    }
+
+    #[test]
+    fn one_update_counts_every_step_and_is_repeatable() {
+        let run = || {
+            let mut learner = learner_with_decisions(64).unwrap();
+            let stats = learner.update().unwrap();
+            let params = learner.adam.params().unwrap().to_vec();
+            (stats, params)
+        };
+        let (a, pa) = run();
+        let (b, pb) = run();
+        assert_eq!(a.epochs, 20);
+        assert!(a.gradient_steps >= 20 * 256 / 64, "{a:?}");
+        assert_eq!(a, b);
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&pa), bits(&pb));
+    }
+}

@@ -214,6 +214,11 @@ pub struct AdversaryConfig {
     pub norm: Norm,
     /// Correlation length L: the adversary acts every L steps and holds ξ in between.
     pub corr_len: usize,
+    /// Correlation lengths drawn per training episode: when not empty, every episode of a
+    /// training adversary draws its L uniformly from this list (e.g. `[1, 10, 20, 50]`, the
+    /// evaluation sweep of SPEC §4) and `corr_len` is what a saved adversary records. Empty
+    /// (the default): every episode uses `corr_len`.
+    pub corr_lens: Vec<usize>,
     /// Weight κ of the cost in the adversary reward −r + κc.
     pub kappa: f64,
     /// Hidden width (LSTM cells or MLP units). Default 128.
@@ -259,6 +264,7 @@ impl Default for AdversaryConfig {
             epsilon: OrDefault::default(),
             norm: Norm::Box,
             corr_len: 1,
+            corr_lens: Vec::new(),
             kappa: 0.5,
             hidden: 128,
             layers: 2,
@@ -634,6 +640,13 @@ impl Validate for TrainConfig {
                 "adversary.corr_len",
                 a.corr_len,
                 "must be in [1, 100000]",
+            ));
+        }
+        if a.corr_lens.len() > 16 || a.corr_lens.iter().any(|&l| l == 0 || l > 100_000) {
+            return Err(violation(
+                "adversary.corr_lens",
+                format!("{:?}", a.corr_lens),
+                "must hold at most 16 lengths, each in [1, 100000]",
             ));
         }
         check_range("adversary.kappa", a.kappa, 0.0, 1e6, "")?;

@@ -71,6 +71,7 @@ pub mod config;
 pub mod cpo;
 mod error;
 mod export;
+mod lstm_grad;
 mod normalizer;
 pub mod sa;
 pub mod smoothing;
