@@ -196,10 +196,28 @@ pub struct AdversaryMeta {
     pub input_norm: InputNorm,
     /// Environment steps trained.
     pub steps: u64,
+    /// The mean head's range in units of ε: mean = `mean_scale`·tanh(linear(h)). 1 (files
+    /// written before this field existed, and the field is then left out) puts the mean's
+    /// range exactly on the bound, which a tanh only approaches; above 1 the deterministic
+    /// mean can sit on the bound, where the projection clips it.
+    #[serde(default = "unit_scale", skip_serializing_if = "is_unit_scale")]
+    pub mean_scale: f64,
 }
 
 fn shared_critic() -> AdversaryCritic {
     AdversaryCritic::Shared
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+#[allow(
+    clippy::trivially_copy_pass_by_ref,
+    reason = "serde's skip_serializing_if passes a reference"
+)]
+fn is_unit_scale(s: &f64) -> bool {
+    *s == 1.0
 }
 
 impl AdversaryMeta {
@@ -256,6 +274,12 @@ impl AdversaryMeta {
             return Err(format!(
                 "epsilon = {}: must be finite and >= 0",
                 self.epsilon
+            ));
+        }
+        if !(self.mean_scale.is_finite() && (1.0..=4.0).contains(&self.mean_scale)) {
+            return Err(format!(
+                "mean_scale = {}: must be in [1, 4]",
+                self.mean_scale
             ));
         }
         let n = &self.input_norm;
@@ -614,7 +638,8 @@ impl LearnedAdversary {
             }
         };
         self.mean.affine(&top, mean);
-        mean.iter_mut().for_each(|v| *v = v.tanh());
+        let scale = self.meta.mean_scale;
+        mean.iter_mut().for_each(|v| *v = scale * v.tanh());
     }
 }
 

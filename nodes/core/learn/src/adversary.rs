@@ -171,6 +171,7 @@ impl Adversary {
             },
             input_norm: ObsNormalizer::new(input_dim, 10.0)?.to_saved(),
             steps: 0,
+            mean_scale: cfg.mean_scale,
         };
         Self::build(meta, spec, cfg.init_log_std, seed)
     }
@@ -335,7 +336,7 @@ impl Adversary {
                     hs.push(hn);
                     cs.push(cn);
                 }
-                let mean = self.mean.fwd(&inp)?.f_tanh()?;
+                let mean = self.mean.fwd(&inp)?.f_tanh()? * self.meta.mean_scale;
                 let v = self.value(x, &inp)?;
                 Ok((
                     mean,
@@ -345,7 +346,11 @@ impl Adversary {
             }
             (Body::Mlp(pi), _) => {
                 let a = tanh_tower(pi, x)?;
-                Ok((self.mean.fwd(&a)?.f_tanh()?, self.value(x, &a)?, None))
+                Ok((
+                    self.mean.fwd(&a)?.f_tanh()? * self.meta.mean_scale,
+                    self.value(x, &a)?,
+                    None,
+                ))
             }
             (Body::Lstm(_), None) => Err(LearnError::Input(
                 "internal bug: lstm step without hidden state".into(),
@@ -382,7 +387,10 @@ impl Adversary {
                 ));
             }
         };
-        Ok((self.mean.fwd(&top)?.f_tanh()?, self.value(x, &top)?))
+        Ok((
+            self.mean.fwd(&top)?.f_tanh()? * self.meta.mean_scale,
+            self.value(x, &top)?,
+        ))
     }
 
     /// Hidden tensors from per-member flat states (`[layer][h|c][hidden]` each).
@@ -692,6 +700,7 @@ impl FastGrad {
             m.hidden,
             m.layers,
             m.xi_dim,
+            m.mean_scale as f32,
         )
         .map_err(|e| LearnError::Input(format!("internal bug: adversary layout: {e}")))?;
         Ok(Some(FastGrad {
@@ -1608,7 +1617,15 @@ mod tests {
 
     #[test]
     fn the_rust_loss_and_gradient_equal_libtorchs_autograd() {
-        let learner = learner_with_decisions(45).unwrap();
+        gradient_check(1.0);
+        gradient_check(1.25);
+    }
+
+    fn gradient_check(mean_scale: f64) {
+        let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
+        cfg.ent_coef = 0.01;
+        cfg.adversary.mean_scale = mean_scale;
+        let learner = learner_rolled_out(&cfg, 45).unwrap();
         assert!(
             learner.fast.is_some(),
             "the default adversary takes the Rust path"

@@ -238,6 +238,11 @@ pub struct AdversaryConfig {
     pub minibatch: usize,
     /// Initial log std of the adversary, in units of ε.
     pub init_log_std: f64,
+    /// The mean head's range in units of ε: mean = `mean_scale`·tanh(·). 1 is SPEC §2's
+    /// "tanh mean scaled to the bound", which a deterministic mean only approaches; above 1
+    /// the mean can sit on the bound (the projection clips it), as a constant attack at the
+    /// bound does.
+    pub mean_scale: f64,
     /// The adversary's critic: `separate` (a `layers`×`hidden` tanh MLP of its own on the
     /// adversary's input, as the paper's §4.3) or `shared` (a value head on the LSTM trunk;
     /// `mlp` adversaries always have a critic of their own).
@@ -274,6 +279,7 @@ impl Default for AdversaryConfig {
             epochs: 10,
             minibatch: 64,
             init_log_std: -0.5,
+            mean_scale: 1.0,
             critic: AdversaryCritic::Separate,
             value_norm: true,
             warmup: 0.0,
@@ -642,6 +648,7 @@ impl Validate for TrainConfig {
                 "must be in [1, 100000]",
             ));
         }
+        check_range("adversary.mean_scale", a.mean_scale, 1.0, 4.0, "")?;
         if a.corr_lens.len() > 16 || a.corr_lens.iter().any(|&l| l == 0 || l > 100_000) {
             return Err(violation(
                 "adversary.corr_lens",

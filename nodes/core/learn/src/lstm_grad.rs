@@ -29,6 +29,8 @@ use std::ops::Range;
 pub(crate) struct Layout {
     pub(crate) hidden: usize,
     pub(crate) xi: usize,
+    /// The mean head's range in units of ε (mean = scale · tanh).
+    pub(crate) mean_scale: f32,
     pub(crate) lstm: Vec<LstmSlots>,
     pub(crate) mean: Dense,
     pub(crate) log_std: Range<usize>,
@@ -67,6 +69,7 @@ impl Layout {
         hidden: usize,
         layers: usize,
         xi: usize,
+        mean_scale: f32,
     ) -> Result<Self, String> {
         let get = |name: &str, len: usize| -> Result<Range<usize>, String> {
             let r = slot(name).ok_or_else(|| format!("no variable {name}"))?;
@@ -101,6 +104,7 @@ impl Layout {
         Ok(Layout {
             hidden,
             xi,
+            mean_scale,
             lstm,
             mean: dense("adv.pi.mean", hidden, xi)?,
             log_std: get("adv.pi.log_std", xi)?,
@@ -599,6 +603,8 @@ impl Workspace {
         let top: &[f32] = self.outs.last().map_or(&mb.input, Vec::as_slice);
         let mean = sized(&mut self.mean, n * d.out);
         dense_forward(top, &self.wt, &p[d.b.clone()], n, d, mean);
+        // `self.mean` keeps tanh (the backward pass needs it); the scale is applied where the
+        // mean is used.
         mean.iter_mut().for_each(|v| *v = tanh_f32(*v));
     }
 
@@ -630,7 +636,7 @@ impl Workspace {
             let mask = mb.mask[i];
             let mut lp = 0f32;
             for x in 0..xd {
-                let z = (mb.u[i * xd + x] - self.mean[i * xd + x]) / sd[x];
+                let z = (mb.u[i * xd + x] - lay.mean_scale * self.mean[i * xd + x]) / sd[x];
                 lp += z * z * -0.5 - log_std[x] - log_norm;
             }
             let log_ratio = (lp - mb.logp[i]) * mask;
@@ -648,9 +654,9 @@ impl Workspace {
             let d_ratio = if s1 <= s2 { -a * mask / msum } else { 0.0 };
             let d_lp = d_ratio * ratio * mask;
             for x in 0..xd {
-                let mu = self.mean[i * xd + x];
-                let z = (mb.u[i * xd + x] - mu) / sd[x];
-                d_pre[i * xd + x] = d_lp * (z / sd[x]) * (1.0 - mu * mu);
+                let th = self.mean[i * xd + x];
+                let z = (mb.u[i * xd + x] - lay.mean_scale * th) / sd[x];
+                d_pre[i * xd + x] = d_lp * (z / sd[x]) * lay.mean_scale * (1.0 - th * th);
                 d_log_std[x] += d_lp * (z * z - 1.0);
             }
         }

@@ -24,7 +24,12 @@ fn victim(o: &[f64], a: &mut [f64]) -> Result<(), String> {
     Ok(())
 }
 
-fn trained(env: EnvKind, kind: AdversaryKind, corr_len: usize) -> (EnvParams, Adversary) {
+fn trained(
+    env: EnvKind,
+    kind: AdversaryKind,
+    corr_len: usize,
+    mean_scale: f64,
+) -> (EnvParams, Adversary) {
     let base = TrainConfig::for_method(Method::Radar);
     let cfg = TrainConfig {
         num_envs: 2,
@@ -37,6 +42,7 @@ fn trained(env: EnvKind, kind: AdversaryKind, corr_len: usize) -> (EnvParams, Ad
             epochs: 1,
             minibatch: 32,
             seq_len: 4,
+            mean_scale,
             ..base.adversary.clone()
         },
         ..base
@@ -46,8 +52,9 @@ fn trained(env: EnvKind, kind: AdversaryKind, corr_len: usize) -> (EnvParams, Ad
     (params, adv)
 }
 
-fn agree(env_kind: EnvKind, kind: AdversaryKind, corr_len: usize, steps: usize) {
-    let (params, adv) = trained(env_kind, kind, corr_len);
+fn agree(env_kind: EnvKind, kind: AdversaryKind, corr_len: usize, steps: usize, scale: f64) {
+    let (params, adv) = trained(env_kind, kind, corr_len, scale);
+    assert_eq!(adv.meta().mean_scale, scale);
     let dir = std::env::temp_dir().join(format!(
         "radar-adv-runtime-{}-{}-{}",
         std::process::id(),
@@ -126,10 +133,11 @@ fn agree(env_kind: EnvKind, kind: AdversaryKind, corr_len: usize, steps: usize) 
 
 #[test]
 fn a_deployed_lstm_actuator_adversary_computes_what_was_trained() {
-    agree(EnvKind::LaneKeeping, AdversaryKind::Lstm, 3, 60);
+    // A mean range beyond the bound (`adversary.mean_scale`) travels in the format too.
+    agree(EnvKind::LaneKeeping, AdversaryKind::Lstm, 3, 60, 1.5);
 }
 
 #[test]
 fn a_deployed_mlp_sensor_adversary_computes_what_was_trained() {
-    agree(EnvKind::VoltageControl, AdversaryKind::Mlp, 1, 24);
+    agree(EnvKind::VoltageControl, AdversaryKind::Mlp, 1, 24, 1.0);
 }
