@@ -30,7 +30,7 @@
       target: default        # default (lane: actuator, grid: sensor) | sensor | actuator
       epsilon: default       # bound, or default (lane 0.1 rad; grid 0.05 pu sensor, 0.02 pu actuator)
       norm: box              # box (per component) | l2
-      corr_len: 1            # correlation length L: decide every L steps, hold in between
+      corr_len: 10           # correlation length L: decide every L steps, hold in between
       corr_lens: []          # L drawn per training episode from this list (e.g. [1, 10, 20, 50]); [] = corr_len
       kappa: 0.0             # cost weight of the adversary reward -r + kappa*c
       hidden: 128            # LSTM cells / MLP units

@@ -1522,12 +1522,14 @@ pub fn train_adversary(
 /// Default training length of a fresh evaluation adversary (SPEC §4).
 pub const DEFAULT_ADVERSARY_STEPS: u64 = 200_000;
 
-/// A learner of the default `lstm` adversary on lane keeping (4 environments, seed 3, entropy
-/// bonus 0.01) with `rollout` steps of decisions completed against a victim that steers
+/// A learner of the default `lstm` adversary at L = 1 on lane keeping (4 environments, seed 3,
+/// entropy bonus 0.01) with `rollout` steps of decisions completed against a victim that steers
 /// against the offset: the fixture of the gradient check and of the gradient-step timings.
 fn learner_with_decisions(rollout: usize) -> Result<AdversaryLearner, LearnError> {
     let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
     cfg.ent_coef = 0.01;
+    // A decision every step: full 16-decision chunks and many minibatches.
+    cfg.adversary.corr_len = 1;
     learner_rolled_out(&cfg, rollout)
 }
 
@@ -1624,6 +1626,7 @@ mod tests {
     fn gradient_check(mean_scale: f64) {
         let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
         cfg.ent_coef = 0.01;
+        cfg.adversary.corr_len = 1;
         cfg.adversary.mean_scale = mean_scale;
         let learner = learner_rolled_out(&cfg, 45).unwrap();
         assert!(

@@ -508,6 +508,12 @@ pub fn linear_ramp(full: f64, fraction: f64, steps: u64, total_steps: u64) -> f6
     }
 }
 
+/// The correlation length L of `radar`'s and `rarl`'s training adversary: it decides every 10
+/// steps and holds its choice in between (SPEC §3: the training adversary is time-correlated).
+/// Chosen from `scripts/bench-train-corr-len` (L = 1, 10, or drawn per episode from
+/// {1, 10, 20, 50}; see the README's "Training correlation length").
+pub const TRAINING_CORR_LEN: usize = 10;
+
 impl TrainConfig {
     /// The defaults of `method`.
     pub fn for_method(method: Method) -> Self {
@@ -529,6 +535,7 @@ impl TrainConfig {
             Method::Rarl => AdversaryConfig {
                 kind: AdversaryKind::Lstm,
                 kappa: 0.0,
+                corr_len: TRAINING_CORR_LEN,
                 ..AdversaryConfig::default()
             },
             Method::Rsrl => AdversaryConfig {
@@ -537,6 +544,7 @@ impl TrainConfig {
             },
             Method::Radar => AdversaryConfig {
                 kind: AdversaryKind::Lstm,
+                corr_len: TRAINING_CORR_LEN,
                 ..AdversaryConfig::default()
             },
         };

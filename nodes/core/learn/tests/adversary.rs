@@ -179,8 +179,10 @@ fn methods_run_on_both_benchmarks_and_targets() {
         for target in [Target::Sensor, Target::Actuator] {
             let mut cfg = small(Method::Radar, 2 * 512);
             cfg.adversary.target = OrDefault::Value(target);
+            cfg.adversary.corr_len = 1;
             let mut t = Trainer::new(cfg, EnvParams::defaults(env), 1).unwrap();
-            // L = 1: the last decision of each member completes in the next rollout.
+            // L = 1 (radar trains at L = 10 by default): the last decision of each member
+            // completes in the next rollout.
             for expected in [512 - 4, 512] {
                 let s = t.update().unwrap();
                 assert!(s.value_loss.is_finite() && s.adversary.value_loss.is_finite());
@@ -397,7 +399,9 @@ fn adversary_trains_against_a_frozen_policy_and_evaluates() {
 /// decisions are dropped and training continues.
 #[test]
 fn radar_grid_checkpoint_loads_and_continues() {
-    let cfg = small(Method::Radar, 2 * 512);
+    let mut cfg = small(Method::Radar, 2 * 512);
+    // One decision per step, so the count below is exact.
+    cfg.adversary.corr_len = 1;
     let params = EnvParams::defaults(EnvKind::VoltageControl);
     let dir = tmp("grid");
     let mut t = Trainer::new(cfg.clone(), params.clone(), 6).unwrap();
