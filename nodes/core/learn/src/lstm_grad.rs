@@ -432,6 +432,34 @@ fn column_sums(x: &[f32], rows: usize, cols: usize, out: &mut [f32]) {
     }
 }
 
+/// A linear layer's backward pass over `n` samples, from `dy` (`n × out`) and the layer's
+/// inputs `x` (`n × inp`): `grad[w] += dyᵀ · x`, `grad[b] += Σ dy` for each bias in `biases`,
+/// and, when `dx` is given, `dx = dy · W` (`W` read from `p[w]`).
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the kernel's operands, each a distinct buffer"
+)]
+fn linear_backward(
+    dy: &[f32],
+    x: &[f32],
+    p: &[f32],
+    (w, biases): (&Range<usize>, &[&Range<usize>]),
+    (n, out, inp): (usize, usize, usize),
+    grad: &mut [f32],
+    dx: Option<&mut Vec<f32>>,
+    (t1, t2): (&mut Vec<f32>, &mut Vec<f32>),
+) {
+    outer_acc(dy, x, &mut grad[w.clone()], (n, out, inp), t1, t2);
+    for b in biases {
+        column_sums(dy, n, out, &mut grad[(*b).clone()]);
+    }
+    if let Some(dx) = dx {
+        let dx = sized(dx, n * inp);
+        axpy_rows(dy, &p[w.clone()], dx, (n, out, inp), false);
+    }
+}
+
 /// True when the AVX2 + FMA build of the kernels can run here.
 #[inline]
 fn fma_available() -> bool {
@@ -667,17 +695,16 @@ impl Workspace {
         // Mean head: dW = d_preᵀ · top, db = Σ d_pre, d_top = d_pre · W.
         let d = &lay.mean;
         let top: &[f32] = self.outs.last().map_or(&mb.input, Vec::as_slice);
-        outer_acc(
+        linear_backward(
             d_pre,
             top,
-            &mut grad[d.w.clone()],
+            p,
+            (&d.w, &[&d.b]),
             (n, xd, h),
-            &mut self.d_z_t,
-            &mut self.wt,
+            grad,
+            Some(&mut self.d_top),
+            (&mut self.d_z_t, &mut self.wt),
         );
-        column_sums(d_pre, n, xd, &mut grad[d.b.clone()]);
-        let d_top = sized(&mut self.d_top, n * h);
-        axpy_rows(d_pre, &p[d.w.clone()], d_top, (n, xd, h), false);
 
         self.critic_backward(p, lay, &mb.input, n, &d_value, grad);
         self.lstm_backward(p, lay, mb, grad);
@@ -701,10 +728,16 @@ impl Workspace {
     ) {
         let d = &lay.v_out;
         let top: &[f32] = self.crit.last().map_or(input, Vec::as_slice);
-        axpy_rows(d_value, top, &mut grad[d.w.clone()], (1, n, d.inp), true);
-        grad[d.b.start] += d_value.iter().sum::<f32>();
-        let d_a = sized(&mut self.d_a, n * d.inp);
-        axpy_rows(d_value, &p[d.w.clone()], d_a, (n, 1, d.inp), false);
+        linear_backward(
+            d_value,
+            top,
+            p,
+            (&d.w, &[&d.b]),
+            (n, 1, d.inp),
+            grad,
+            Some(&mut self.d_a),
+            (&mut self.d_z_t, &mut self.wt),
+        );
         for (l, d) in lay.critic.iter().enumerate().rev() {
             // Through tanh: dz = da · (1 − a²).
             let a = &self.crit[l];
@@ -713,19 +746,16 @@ impl Workspace {
                 *z = da * (1.0 - y * y);
             }
             let x: &[f32] = if l == 0 { input } else { &self.crit[l - 1] };
-            outer_acc(
+            linear_backward(
                 &self.d_z,
                 x,
-                &mut grad[d.w.clone()],
+                p,
+                (&d.w, &[&d.b]),
                 (n, d.out, d.inp),
-                &mut self.d_z_t,
-                &mut self.wt,
+                grad,
+                (l > 0).then_some(&mut self.d_a),
+                (&mut self.d_z_t, &mut self.wt),
             );
-            column_sums(&self.d_z, n, d.out, &mut grad[d.b.clone()]);
-            if l > 0 {
-                let d_a = sized(&mut self.d_a, n * d.inp);
-                axpy_rows(&self.d_z, &p[d.w.clone()], d_a, (n, d.out, d.inp), false);
-            }
         }
     }
 
@@ -789,33 +819,32 @@ impl Workspace {
                 let rows = t * b * g4..(t + 1) * b * g4;
                 axpy_rows(&d_gates[rows], w_hh, d_rec_h, (b, g4, h), false);
             }
-            // Weight gradients over every step at once.
+            // Weight gradients over every step at once: the input weights with both biases
+            // (and d(layer below's output)), the recurrent weights from the previous outputs.
             let x: &[f32] = if l == 0 { &mb.input } else { &self.outs[l - 1] };
-            outer_acc(
+            linear_backward(
                 d_gates,
                 x,
-                &mut grad[sl.w_ih.clone()],
+                p,
+                (&sl.w_ih, &[&sl.b_ih, &sl.b_hh]),
                 (n, g4, sl.inp),
-                &mut self.d_gates_t,
-                &mut self.wt,
+                grad,
+                (l > 0).then_some(&mut self.d_below),
+                (&mut self.d_gates_t, &mut self.wt),
             );
             let prev_h = sized(&mut self.prev_h, n * h);
             prev_h[..b * h].copy_from_slice(h0);
             prev_h[b * h..].copy_from_slice(&self.outs[l][..(n - b) * h]);
-            outer_acc(
+            linear_backward(
                 d_gates,
                 prev_h,
-                &mut grad[sl.w_hh.clone()],
+                p,
+                (&sl.w_hh, &[]),
                 (n, g4, h),
-                &mut self.d_gates_t,
-                &mut self.wt,
+                grad,
+                None,
+                (&mut self.d_gates_t, &mut self.wt),
             );
-            column_sums(d_gates, n, g4, &mut grad[sl.b_ih.clone()]);
-            column_sums(d_gates, n, g4, &mut grad[sl.b_hh.clone()]);
-            if l > 0 {
-                let d_below = sized(&mut self.d_below, n * h);
-                axpy_rows(d_gates, &p[sl.w_ih.clone()], d_below, (n, g4, h), false);
-            }
         }
     }
 }
