@@ -4,11 +4,11 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context as _;
+use anyhow::{Context as _, bail};
 use clap::Args;
 use radar_attacks::AttackKind;
 use radar_envs::EnvKind;
-use radar_launch::{LaunchOptions, LearnedKind, launch};
+use radar_launch::{KeystoreChoice, LaunchOptions, LearnedKind, launch};
 
 use super::attack::{AttackArgs, print_summary};
 
@@ -56,6 +56,17 @@ pub struct LaunchArgs {
     /// /car1/state…, clock /car1/clock), so several graphs share one domain.
     #[arg(long, value_name = "NS")]
     namespace: Option<String>,
+    /// Run the graph under DDS Security (SROS2): every node authenticated with its own
+    /// enclave (<ns>/sim, …, the launcher's <ns>/launch), allowed only the topics it uses,
+    /// every payload encrypted; a participant without an enclave of the keystore can neither
+    /// read nor write the graph's topics. Also on when ROS_SECURITY_ENABLE=true. The
+    /// keystore: --keystore, else ROS_SECURITY_KEYSTORE, else a throw-away one for this run.
+    #[arg(long)]
+    secure: bool,
+    /// The keystore of --secure (created when DIR holds none; the graph's missing enclaves
+    /// are added, existing ones used as they are).
+    #[arg(long, value_name = "DIR", requires = "secure")]
+    keystore: Option<PathBuf>,
 }
 
 /// What `--attack` names.
@@ -120,6 +131,32 @@ pub fn run(a: &LaunchArgs) -> anyhow::Result<()> {
     opts.timeout = Duration::from_secs(a.timeout);
     opts.record = a.record.clone();
     opts.namespace = a.namespace.clone();
+    let security = radar_security::SecurityEnv::from_process()?;
+    opts.secure = if a.secure || security.enabled {
+        match a.keystore.clone().or(security.keystore.clone()) {
+            Some(dir) => {
+                eprintln!(
+                    "secure graph: keystore {} (enclaves {}/<node>)",
+                    dir.display(),
+                    a.namespace.as_deref().unwrap_or("/radar")
+                );
+                Some(KeystoreChoice::Dir(dir))
+            }
+            None if security.enabled && !a.secure => bail!(
+                "ROS_SECURITY_ENABLE=true: set ROS_SECURITY_KEYSTORE (or give --secure \
+                 --keystore DIR, or --secure alone for a throw-away keystore)"
+            ),
+            None => {
+                eprintln!(
+                    "secure graph: a throw-away keystore for this run (other tools cannot \
+                     join; give --keystore DIR to let them)"
+                );
+                Some(KeystoreChoice::Ephemeral)
+            }
+        }
+    } else {
+        None
+    };
     // SIGINT / SIGTERM (Ctrl-C, timeout, Slurm, systemd) stop the nodes and finish the bag;
     // the nodes also stop on their own if this process is killed outright.
     opts.handle_signals = true;

@@ -11,11 +11,51 @@ mod learned_eval;
 mod record;
 mod replay;
 mod reproduce;
+mod security;
 mod sim;
 mod topic;
 mod train;
 
+use std::sync::OnceLock;
+
 use clap::{Parser, Subcommand};
+
+/// The command line's `--ros-args` sections (with their ending `--`), for the nodes a command
+/// starts.
+static ROS_ARGS: OnceLock<Vec<String>> = OnceLock::new();
+
+/// Splits argv into the program's arguments and the `--ros-args` sections, as rcl splits
+/// them (a section runs to a lone `--` or the end).
+pub fn split_ros_args(argv: Vec<String>) -> (Vec<String>, Vec<String>) {
+    let mut program = Vec::new();
+    let mut ros = Vec::new();
+    let mut in_ros = false;
+    for (i, arg) in argv.into_iter().enumerate() {
+        if i > 0 && arg == "--ros-args" {
+            in_ros = true;
+            ros.push(arg);
+        } else if in_ros {
+            in_ros = arg != "--";
+            ros.push(arg);
+        } else {
+            program.push(arg);
+        }
+    }
+    (program, ros)
+}
+
+/// Remembers the command line's `--ros-args` sections (once, from `main`).
+pub fn set_ros_args(ros: Vec<String>) {
+    let _ = ROS_ARGS.set(ros);
+}
+
+/// The argv of a node a command starts: `radar` and the command line's `--ros-args`
+/// sections (`--ros-args --enclave /radar/observer`, remaps, log levels).
+pub fn node_argv() -> Vec<String> {
+    let mut v = vec!["radar".to_owned()];
+    v.extend(ROS_ARGS.get().cloned().unwrap_or_default());
+    v
+}
 
 /// RADAR testbed: benchmarks, attacks, training and evaluation of learned controllers for
 /// safety-critical plants.
@@ -62,6 +102,9 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// Record RADAR topics of the live graph into a bag (like `ros2 bag record`).
     Record(record::RecordArgs),
+    /// DDS Security (SROS2-compatible): create keystores and enclaves, list enclaves.
+    #[command(subcommand)]
+    Security(security::SecurityCommand),
     /// Reproduce the paper's evaluation (SPEC §4): plan, run with resume, report.
     Reproduce(reproduce::ReproduceArgs),
 }
@@ -89,6 +132,7 @@ fn run_plain(cli: Cli) -> anyhow::Result<()> {
         Command::Policy(c) => train::run_policy(c),
         Command::Replay(a) => replay::run(&a),
         Command::Record(a) => record::run(&a),
+        Command::Security(c) => security::run(c),
         Command::Reproduce(a) => reproduce::run(&a).map(drop),
     }
 }

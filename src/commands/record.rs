@@ -59,7 +59,7 @@ pub fn run(a: &RecordArgs) -> anyhow::Result<()> {
         );
     }
     let mut node = NodeOptions::new("radar_record")
-        .args(["radar"])
+        .args(super::node_argv())
         .handle_signals(true)
         .parameter_services(false)
         .build()

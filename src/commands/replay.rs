@@ -251,7 +251,7 @@ fn play(a: &ReplayArgs) -> anyhow::Result<()> {
         }
     }
     let mut node = NodeOptions::new("radar_replay")
-        .args(["radar"])
+        .args(super::node_argv())
         .handle_signals(true)
         .parameter_services(false)
         .build()

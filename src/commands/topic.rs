@@ -41,7 +41,7 @@ pub enum TopicCommand {
 
 fn node(name: &str) -> anyhow::Result<Node> {
     NodeOptions::new(name)
-        .args(["radar"])
+        .args(super::node_argv())
         .handle_signals(true)
         .parameter_services(false)
         .build()

@@ -18,6 +18,12 @@
 //! plant copy; [`eval_learned_in_process`] is its in-process twin on the same runtime.
 //!
 //! Every child gets `ROS_DOMAIN_ID=<domain_id>` and `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`.
+//!
+//! With [`LaunchOptions::secure`] the graph runs under DDS Security ([`secure`]): every node
+//! (and the launcher's own participant) gets `ROS_SECURITY_ENABLE=true`,
+//! `ROS_SECURITY_STRATEGY=Enforce`, the keystore and `--enclave <ns>/<node>`, whose
+//! permissions allow only what that node publishes and reads. Without it, the children's
+//! `ROS_SECURITY_*` variables are removed.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -35,6 +41,8 @@ use radar_policy_runtime::FrozenPolicy;
 
 mod observe;
 mod record;
+pub mod secure;
+pub use secure::KeystoreChoice;
 pub use record::{LIVE_CHUNK_MAX_AGE, LiveRecorder};
 
 pub use radar_adversary_runtime::LearnedKind;
@@ -103,6 +111,9 @@ pub struct LaunchOptions {
     /// …, the sim's clock on `/car1/clock`), so several graphs share one domain; `None` = the
     /// default `/radar`.
     pub namespace: Option<String>,
+    /// Run the graph under DDS Security with this keystore (see [`secure`]); `None` = no
+    /// security.
+    pub secure: Option<KeystoreChoice>,
 }
 
 impl LaunchOptions {
@@ -125,6 +136,7 @@ impl LaunchOptions {
             record: None,
             handle_signals: false,
             namespace: None,
+            secure: None,
         }
     }
 }
@@ -546,15 +558,45 @@ fn launch_inner(
         radar_node_runtime::names::validate_namespace(ns)
             .map_err(|e| LaunchError::Input(format!("--namespace {ns}: {e}")))?;
     }
+    let ns = opts.namespace.as_deref().unwrap_or("/radar");
+    // The keystore: kept alive (an ephemeral one is removed when this returns).
+    let mut _ephemeral = None;
+    let keystore = match &opts.secure {
+        None => None,
+        Some(choice) => {
+            let root = match choice {
+                KeystoreChoice::Ephemeral => {
+                    let t = secure::TempDir::new("keystore").map_err(|e| {
+                        LaunchError::Io(format!("a temporary keystore directory: {e}"))
+                    })?;
+                    let root = t.0.join("keystore");
+                    _ephemeral = Some(t);
+                    root
+                }
+                KeystoreChoice::Dir(d) => std::path::absolute(d)
+                    .map_err(|e| LaunchError::Input(format!("--keystore {}: {e}", d.display())))?,
+            };
+            secure::prepare_keystore(&root, ns)
+                .map_err(|e| LaunchError::Input(format!("--keystore: {e}")))?;
+            Some(root.display().to_string())
+        }
+    };
     let mut launcher_args = vec!["radar-launch".to_owned()];
-    if opts.namespace.is_some() {
-        launcher_args.push("--ros-args".into());
-        launcher_args.extend(namespace_args(opts));
+    launcher_args.push("--ros-args".into());
+    launcher_args.extend(namespace_args(opts));
+    let mut launcher_vars: Vec<(&str, &str)> = vars.to_vec();
+    if let Some(root) = &keystore {
+        launcher_args.extend(["--enclave".to_owned(), format!("{ns}/launch")]);
+        launcher_vars.extend([
+            ("ROS_SECURITY_ENABLE", "true"),
+            ("ROS_SECURITY_STRATEGY", "Enforce"),
+            ("ROS_SECURITY_KEYSTORE", root.as_str()),
+        ]);
     }
     let mut node: Node = NodeOptions::new("launch")
         .namespace("/radar")
         .args(launcher_args)
-        .env(vars)
+        .env(launcher_vars)
         .parameter_services(false)
         .handle_signals(opts.handle_signals)
         .build()
@@ -630,9 +672,22 @@ fn launch_inner(
         let file = std::fs::File::create(&log)
             .map_err(|e| LaunchError::Io(format!("{}: {e}", log.display())))?;
         let mut cmd = std::process::Command::new(dir.join(bin));
-        cmd.arg("--ros-args")
-            .args(&args[name])
-            .env("ROS_DOMAIN_ID", &domain)
+        cmd.arg("--ros-args").args(&args[name]);
+        for var in [
+            "ROS_SECURITY_ENABLE",
+            "ROS_SECURITY_STRATEGY",
+            "ROS_SECURITY_KEYSTORE",
+            "ROS_SECURITY_ENCLAVE_OVERRIDE",
+        ] {
+            cmd.env_remove(var);
+        }
+        if let Some(root) = &keystore {
+            cmd.args(["--enclave".to_owned(), format!("{ns}/{name}")])
+                .env("ROS_SECURITY_ENABLE", "true")
+                .env("ROS_SECURITY_STRATEGY", "Enforce")
+                .env("ROS_SECURITY_KEYSTORE", root);
+        }
+        cmd.env("ROS_DOMAIN_ID", &domain)
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("ROS_LOCALHOST_ONLY")
             // The node stops when this pipe closes: when the launcher ends, however it ends.

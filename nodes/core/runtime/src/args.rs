@@ -13,10 +13,11 @@
 //! | `--enable-rosout-logs`, `--disable-rosout-logs` | log to `/rosout` (default on) |
 //! | `--enable-stdout-logs`, `--disable-stdout-logs` | log to the console, stderr as rcutils does (default on) |
 //! | `--enable-external-lib-logs`, `--disable-external-lib-logs` | accepted, no effect |
+//! | `-e NAME`, `--enclave NAME` | the DDS Security enclave (`/radar/sim`), see [`radar_security::env`] |
 //!
 //! Any other argument inside a section is an error, as `rclcpp` makes it one; so are the rcl
-//! flags this runtime does not implement (`--enclave`, `-e`, `--log-config-file`,
-//! `--log-file-name`). Errors name the argument and its position.
+//! flags this runtime does not implement (`--log-config-file`, `--log-file-name`). Errors name
+//! the argument and its position.
 
 use std::fmt;
 use std::path::PathBuf;
@@ -134,9 +135,11 @@ pub struct RosArgs {
     pub rosout_logs: Option<bool>,
     /// `--enable/--disable-stdout-logs`; `None` if not given.
     pub stdout_logs: Option<bool>,
+    /// `--enclave` (the last one); `None` if not given.
+    pub enclave: Option<String>,
 }
 
-const UNSUPPORTED: &[&str] = &["--enclave", "-e", "--log-config-file", "--log-file-name"];
+const UNSUPPORTED: &[&str] = &["--log-config-file", "--log-file-name"];
 
 impl RosArgs {
     /// Parses a whole argv (`argv[0]` is the program name). Never panics.
@@ -168,7 +171,8 @@ impl RosArgs {
             match arg {
                 "--" => in_ros = false,
                 "--ros-args" => {}
-                "-r" | "--remap" | "-p" | "--param" | "--params-file" | "--log-level" => {
+                "-r" | "--remap" | "-p" | "--param" | "--params-file" | "--log-level" | "-e"
+                | "--enclave" => {
                     let Some(value) = argv.get(i + 1).map(AsRef::as_ref) else {
                         return Err(error(i, arg.to_owned(), "expects a value after it".into()));
                     };
@@ -183,6 +187,11 @@ impl RosArgs {
                             let p =
                                 parse_param_override(value).map_err(|m| error(i + 1, whole, m))?;
                             out.params.push(ParamSource::Override(p));
+                        }
+                        "-e" | "--enclave" => {
+                            radar_security::validate_enclave_name(value)
+                                .map_err(|e| error(i + 1, whole, e.to_string()))?;
+                            out.enclave = Some(value.to_owned());
                         }
                         "--params-file" => {
                             if value.is_empty() {
@@ -376,8 +385,15 @@ mod tests {
         assert!(e.to_string().contains("unknown ROS argument"), "{e}");
         let e = parse(&["--ros-args", "stray"]).unwrap_err();
         assert!(e.to_string().contains("after `--`"), "{e}");
-        let e = parse(&["--ros-args", "--enclave", "x"]).unwrap_err();
+        let e = parse(&["--ros-args", "--log-file-name", "x"]).unwrap_err();
         assert!(e.to_string().contains("does not support"), "{e}");
+        let e = parse(&["--ros-args", "--enclave", "x"]).unwrap_err();
+        assert!(e.to_string().contains("`--enclave x`"), "{e}");
+        assert!(e.to_string().contains("absolute"), "{e}");
+        let e = parse(&["--ros-args", "-e"]).unwrap_err();
+        assert!(e.to_string().contains("expects a value"), "{e}");
+        let a = parse(&["--ros-args", "--enclave", "/a", "-e", "/radar/sim"]).unwrap();
+        assert_eq!(a.enclave.as_deref(), Some("/radar/sim"));
         let e = parse(&["--ros-args", "-p", "a..b:=1"]).unwrap_err();
         assert!(e.to_string().contains("a..b"), "{e}");
         let e = parse(&["--ros-args", "--params-file", ""]).unwrap_err();

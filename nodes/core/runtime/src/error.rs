@@ -4,7 +4,7 @@
 //! | --- | --- |
 //! | 0 | success, including a shutdown by SIGINT/SIGTERM/SIGHUP |
 //! | 1 | runtime error (DDS setup or I/O failed, a publish failed, …) |
-//! | 2 | usage error: bad `--ros-args`, environment variable, parameters file or parameter value |
+//! | 2 | usage error: bad `--ros-args`, environment variable, parameters file or parameter value; under `ROS_SECURITY_STRATEGY=Enforce`, a missing keystore or enclave file |
 //! | 3–9 | reserved for the runtime |
 //! | 10–63 | node-specific faults ([`RuntimeError::fault`]); each node documents its own |
 //! | 130 | a second signal forced the process down |
@@ -13,6 +13,7 @@ use crate::args::ArgError;
 use crate::env::EnvError;
 use crate::names::NameError;
 use crate::params::ParamsError;
+use radar_security::SecurityError;
 
 /// Exit codes (see the module documentation).
 pub mod exit_code {
@@ -45,6 +46,10 @@ pub enum RuntimeError {
     /// Parameters could not be read or do not fit the node.
     #[error(transparent)]
     Params(#[from] ParamsError),
+    /// DDS Security is asked for and the node's enclave cannot be used (or the
+    /// `ROS_SECURITY_*` environment is invalid).
+    #[error("DDS Security: {0}")]
+    Security(SecurityError),
     /// The middleware failed (participant, topic, reader or writer creation).
     #[error("DDS: {0}")]
     Dds(String),
@@ -69,6 +74,12 @@ pub enum RuntimeError {
     Other(String),
 }
 
+impl From<SecurityError> for RuntimeError {
+    fn from(e: SecurityError) -> Self {
+        Self::Security(e)
+    }
+}
+
 impl RuntimeError {
     /// A node-specific fault; `code` outside 10–63 is clamped into that range.
     pub fn fault(code: u8, message: impl Into<String>) -> Self {
@@ -86,7 +97,9 @@ impl RuntimeError {
     /// The process exit code for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Args(_) | Self::Env(_) | Self::Name(_) | Self::Params(_) => exit_code::USAGE,
+            Self::Args(_) | Self::Env(_) | Self::Name(_) | Self::Params(_) | Self::Security(_) => {
+                exit_code::USAGE
+            }
             Self::Fault { code, .. } => *code,
             Self::Dds(_) | Self::Publish { .. } | Self::Other(_) => exit_code::ERROR,
         }

@@ -154,9 +154,12 @@ pub(crate) fn detach_rosout(id: u64) {
 
 /// Messages of the DDS libraries that are errors in their eyes but expected here: RustDDS
 /// leaves multicast groups it never joined when a loopback-only participant closes, and a
-/// subscription dropped after its participant's event loop has stopped cannot unregister
-/// from it (both only at shutdown).
+/// subscription or publication dropped after its participant's event loop has stopped cannot
+/// unregister from it (both only at shutdown); under DDS Security, an acknowledgement or heartbeat for an
+/// endpoint whose crypto tokens have not arrived yet cannot be encoded (only while a remote
+/// endpoint is being matched; it is sent again once they have).
 fn is_benign(record: &Record<'_>) -> bool {
+    const NO_CRYPTO_YET: &str = "Could not find a remote EndpointCryptoHandle";
     let starts = |prefix: &str| {
         record.args().as_str().map_or_else(
             || record.args().to_string().starts_with(prefix),
@@ -165,7 +168,13 @@ fn is_benign(record: &Record<'_>) -> bool {
     };
     let target = record.target();
     (target.starts_with("rustdds::network::udp_listener") && starts("leave_multicast_group"))
-        || (target.starts_with("rustdds::dds::pubsub") && starts("Cannot remove Reader GUID"))
+        || (target.starts_with("rustdds::dds::pubsub")
+            && (starts("Cannot remove Reader GUID") || starts("Cannot remove Writer GUID")))
+        || (target.starts_with("rustdds::security::security_plugins") && starts(NO_CRYPTO_YET))
+        || ((target.starts_with("rustdds::rtps::reader")
+            || target.starts_with("rustdds::rtps::writer"))
+            && starts("Failed to send message to")
+            && record.args().to_string().contains(NO_CRYPTO_YET))
 }
 
 fn level_name(level: Level) -> &'static str {

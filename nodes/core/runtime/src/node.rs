@@ -24,6 +24,7 @@ use crate::logging::{self, LogConfig};
 use crate::names::{self, NodeIdentity};
 use crate::params::{NodeParams, ParamValue};
 use crate::shutdown;
+use radar_security::env::{Resolution, SecurityEnv};
 
 const WAKER: Token = Token(usize::MAX);
 /// Malformed samples logged one by one per subscription; after that, every 1000th.
@@ -201,6 +202,8 @@ pub struct Node {
     args: RosArgs,
     params: NodeParams,
     env: DdsEnv,
+    /// The DDS Security enclave, when the participant is secured.
+    enclave: Option<String>,
     use_sim_time: bool,
     waiter: Arc<Waiter>,
     registry: Registry,
@@ -217,6 +220,7 @@ impl std::fmt::Debug for Node {
             .field("name", &self.identity.fully_qualified_name())
             .field("domain_id", &self.env.domain_id)
             .field("discovery", &self.env.range)
+            .field("enclave", &self.enclave)
             .field("use_sim_time", &self.use_sim_time)
             .finish_non_exhaustive()
     }
@@ -227,9 +231,22 @@ struct SimClock {
     latest: Mutex<Time>,
 }
 
-fn participant(env: &DdsEnv) -> Result<rustdds::DomainParticipant, RuntimeError> {
+fn participant(
+    env: &DdsEnv,
+    security: &Resolution,
+) -> Result<rustdds::DomainParticipant, RuntimeError> {
     let loopback = [IpAddr::V4(Ipv4Addr::LOCALHOST)];
-    let builder = DomainParticipantBuilder::new(env.domain_id);
+    let mut builder = DomainParticipantBuilder::new(env.domain_id);
+    if let Resolution::Secure { dir, .. } = security {
+        // rmw_dds_common's file names in the enclave directory; keys are not encrypted (as
+        // `ros2 security` writes them).
+        builder = builder.builtin_security(
+            rustdds::DomainParticipantSecurityConfigFiles::with_ros_default_names(
+                dir,
+                String::new(),
+            ),
+        );
+    }
     let builder = match env.range {
         DiscoveryRange::Subnet => builder,
         DiscoveryRange::Localhost => builder.with_only_networks(loopback),
@@ -238,8 +255,14 @@ fn participant(env: &DdsEnv) -> Result<rustdds::DomainParticipant, RuntimeError>
             .same_host_loopback(false),
     };
     builder.build().map_err(|e| {
+        let secure = match security {
+            Resolution::Secure { enclave, dir } => {
+                format!(", enclave {enclave} in {}", dir.display())
+            }
+            _ => String::new(),
+        };
         RuntimeError::Dds(format!(
-            "cannot create the participant (domain {}, discovery {}): {e}",
+            "cannot create the participant (domain {}, discovery {}{secure}): {e}",
             env.domain_id, env.range
         ))
     })
@@ -281,6 +304,26 @@ impl Node {
         if static_peers.is_some_and(|v| !v.is_empty()) {
             log::warn!("ROS_STATIC_PEERS is set but not supported; it is ignored");
         }
+        let security = match &options.env {
+            Some(vars) => SecurityEnv::from_lookup(|k| {
+                vars.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone())
+            })?,
+            None => SecurityEnv::from_process()?,
+        };
+        let security = security.resolve(args.enclave.as_deref())?;
+        let enclave = match &security {
+            Resolution::Off => None,
+            Resolution::Secure { enclave, dir } => {
+                log::debug!("DDS Security: enclave {enclave} ({})", dir.display());
+                Some(enclave.clone())
+            }
+            Resolution::Unsecured { reason } => {
+                log::warn!(
+                    "ROS_SECURITY_STRATEGY=Permissive: running WITHOUT DDS Security: {reason}"
+                );
+                None
+            }
+        };
         let fqn = identity.fully_qualified_name();
         let params = NodeParams::resolve(&args.params, &fqn)?;
         let use_sim_time = params.use_sim_time()?;
@@ -290,7 +333,7 @@ impl Node {
             shutdown::watch_parent_pipe();
         }
 
-        let participant = participant(&env)?;
+        let participant = participant(&env, &security)?;
         let graph = crate::graph::Graph::start(&participant)
             .map_err(|e| RuntimeError::Dds(format!("cannot watch DDS status events: {e}")))?;
         let context = Context::from_domain_participant(participant)
@@ -357,6 +400,7 @@ impl Node {
             args,
             params,
             env,
+            enclave,
             use_sim_time,
             waiter: Arc::new(Waiter {
                 poll: Mutex::new(poll),
@@ -383,6 +427,12 @@ impl Node {
             node.env.range
         );
         Ok(node)
+    }
+
+    /// The DDS Security enclave the node's participant is secured with (`/radar/sim`), or
+    /// `None` when it runs without security.
+    pub fn enclave(&self) -> Option<&str> {
+        self.enclave.as_deref()
     }
 
     /// The node name after remapping, e.g. `echo`.

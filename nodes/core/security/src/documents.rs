@@ -4,7 +4,12 @@
 //! * the **governance** (one per keystore, `enclaves/governance.xml`): SROS2's defaults — no
 //!   unauthenticated participants, join access control on, discovery and liveliness
 //!   encrypted, every RTPS message signed, and for every topic (`*`) read and write access
-//!   control with its discovery metadata and payload encrypted;
+//!   control and its submessages (`metadata_protection_kind`: the whole DATA submessage,
+//!   serialized payload included) encrypted with AES-GCM — with one difference:
+//!   `data_protection_kind` is `NONE` where SROS2 writes `ENCRYPT`. That second, payload-only
+//!   encryption layer inside the already encrypted submessage does not work between RustDDS
+//!   0.15 participants (every payload fails to decrypt, "ring … Unspecified"); the samples
+//!   are encrypted on the wire either way (see the README's threat model);
 //! * the **permissions** of an enclave (`permissions.xml`): one grant for the subject
 //!   `CN=<enclave>`, valid while the enclave's certificate is, allowing what
 //!   [`Permissions`] lists and denying everything else.
@@ -140,7 +145,8 @@ pub fn governance_xml(domains: Domains) -> String {
         ("enable_read_access_control", "true"),
         ("enable_write_access_control", "true"),
         ("metadata_protection_kind", "ENCRYPT"),
-        ("data_protection_kind", "ENCRYPT"),
+        // Not ENCRYPT: see the module documentation.
+        ("data_protection_kind", "NONE"),
     ] {
         x.push_str(&format!("          <{k}>{v}</{k}>\n"));
     }
@@ -213,7 +219,8 @@ mod tests {
         let g = governance_xml(Domains::All);
         assert!(g.contains("<min>0</min>") && g.contains("<max>232</max>"), "{g}");
         assert!(g.contains("<rtps_protection_kind>SIGN</rtps_protection_kind>"));
-        assert!(g.contains("<data_protection_kind>ENCRYPT</data_protection_kind>"));
+        assert!(g.contains("<metadata_protection_kind>ENCRYPT</metadata_protection_kind>"));
+        assert!(g.contains("<data_protection_kind>NONE</data_protection_kind>"));
         assert!(
             g.contains("<allow_unauthenticated_participants>false</allow_unauthenticated_participants>")
         );

@@ -140,11 +140,15 @@ impl SecurityEnv {
             Some(root) => {
                 let ks = Keystore::at(root);
                 let dir = ks.enclave_dir(&name);
-                match ENCLAVE_FILES
-                    .iter()
-                    .map(|f| dir.join(f))
-                    .find(|p| !p.is_file())
-                {
+                let missing = if !root.is_dir() || !dir.is_dir() {
+                    Some(if root.is_dir() { dir.clone() } else { root.clone() })
+                } else {
+                    ENCLAVE_FILES
+                        .iter()
+                        .map(|f| dir.join(f))
+                        .find(|p| !p.is_file())
+                };
+                match missing {
                     None => return Ok(Resolution::Secure { enclave: name, dir }),
                     Some(path) => SecurityError::Missing {
                         path,
@@ -238,6 +242,13 @@ mod tests {
         // The default enclave `/` has no identity: a clear error naming the file.
         let err = enforce.resolve(None).unwrap_err();
         assert!(err.to_string().contains("cert.pem"), "{err}");
+        // An enclave that was never created: its directory is named.
+        let err = enforce.resolve(Some("/radar/nope")).unwrap_err();
+        assert!(
+            err.to_string()
+                .ends_with(&format!("missing {}", root.join("enclaves/radar/nope").display())),
+            "{err}"
+        );
         std::fs::remove_file(root.join("enclaves/radar/sim/permissions.p7s")).unwrap();
         let err = enforce.resolve(Some("/radar/sim")).unwrap_err();
         assert!(

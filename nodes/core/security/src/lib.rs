@@ -47,8 +47,8 @@ pub enum SecurityError {
         /// The rule.
         message: String,
     },
-    /// A file the keystore or enclave needs is not there.
-    #[error("{context}: missing file {}", path.display())]
+    /// A file or directory the keystore or enclave needs is not there.
+    #[error("{context}: missing {}", path.display())]
     Missing {
         /// The file.
         path: PathBuf,

@@ -195,8 +195,7 @@ pub fn common_name(cert: &X509) -> Option<String> {
     cert.subject_name()
         .entries_by_nid(Nid::COMMONNAME)
         .next()
-        .and_then(|e| e.data().as_utf8().ok())
-        .map(|s| s.to_string())
+        .and_then(|e| e.data().to_string().ok())
 }
 
 /// Unix seconds as an XSD `dateTime` in UTC (`2026-12-18T03:40:00`), the form of a
