@@ -46,8 +46,7 @@ pub enum SecurityCommand {
 fn check_topic(flag: &str, t: &str) -> anyhow::Result<()> {
     let ok = t.starts_with('/')
         && t.len() > 1
-        && t
-            .chars()
+        && t.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '/' | '*' | '?'));
     if !ok {
         bail!(

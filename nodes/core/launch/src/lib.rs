@@ -42,8 +42,8 @@ use radar_policy_runtime::FrozenPolicy;
 mod observe;
 mod record;
 pub mod secure;
-pub use secure::KeystoreChoice;
 pub use record::{LIVE_CHUNK_MAX_AGE, LiveRecorder};
+pub use secure::KeystoreChoice;
 
 pub use radar_adversary_runtime::LearnedKind;
 

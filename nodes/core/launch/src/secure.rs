@@ -210,7 +210,11 @@ mod tests {
                 node == "actuator_attack",
                 "{node}"
             );
-            assert!(!p.publish.iter().any(|t| t.contains('*') && !t.starts_with("rr/")));
+            assert!(
+                !p.publish
+                    .iter()
+                    .any(|t| t.contains('*') && !t.starts_with("rr/"))
+            );
         }
         let car = node_permissions("/car1", "sim").unwrap();
         assert!(car.publish.contains(&"rt/car1/state".to_owned()));
@@ -219,8 +223,14 @@ mod tests {
         let launch = node_permissions("/radar", "launch").unwrap();
         assert!(launch.subscribe.contains(&"rt/radar/episode".to_owned()));
         assert!(!launch.publish.iter().any(|t| t.starts_with("rt/radar")));
-        assert_eq!(default_permissions("/car1/policy"), node_permissions("/car1", "policy").unwrap());
+        assert_eq!(
+            default_permissions("/car1/policy"),
+            node_permissions("/car1", "policy").unwrap()
+        );
         assert_eq!(default_permissions("/observer"), Permissions::everything());
-        assert_eq!(default_permissions("/radar/observer"), Permissions::everything());
+        assert_eq!(
+            default_permissions("/radar/observer"),
+            Permissions::everything()
+        );
     }
 }

@@ -37,7 +37,9 @@ impl Domains {
                 "{indent}<domains>\n{indent}  <id_range>\n{indent}    <min>0</min>\n{indent}    \
                  <max>232</max>\n{indent}  </id_range>\n{indent}</domains>\n"
             ),
-            Self::One(id) => format!("{indent}<domains>\n{indent}  <id>{id}</id>\n{indent}</domains>\n"),
+            Self::One(id) => {
+                format!("{indent}<domains>\n{indent}  <id>{id}</id>\n{indent}</domains>\n")
+            }
         }
     }
 }
@@ -172,7 +174,9 @@ pub fn permissions_xml(
     );
     x.push_str("  <permissions>\n");
     x.push_str(&format!("    <grant name=\"{enclave}\">\n"));
-    x.push_str(&format!("      <subject_name>CN={enclave}</subject_name>\n"));
+    x.push_str(&format!(
+        "      <subject_name>CN={enclave}</subject_name>\n"
+    ));
     x.push_str(&format!(
         "      <validity>\n        <not_before>{}</not_before>\n        <not_after>{}</not_after>\n      </validity>\n",
         xsd_datetime(validity.0),
@@ -217,13 +221,16 @@ mod tests {
     #[test]
     fn governance_is_sros2s() {
         let g = governance_xml(Domains::All);
-        assert!(g.contains("<min>0</min>") && g.contains("<max>232</max>"), "{g}");
+        assert!(
+            g.contains("<min>0</min>") && g.contains("<max>232</max>"),
+            "{g}"
+        );
         assert!(g.contains("<rtps_protection_kind>SIGN</rtps_protection_kind>"));
         assert!(g.contains("<metadata_protection_kind>ENCRYPT</metadata_protection_kind>"));
         assert!(g.contains("<data_protection_kind>NONE</data_protection_kind>"));
-        assert!(
-            g.contains("<allow_unauthenticated_participants>false</allow_unauthenticated_participants>")
-        );
+        assert!(g.contains(
+            "<allow_unauthenticated_participants>false</allow_unauthenticated_participants>"
+        ));
         let g = governance_xml(Domains::One(7));
         assert!(g.contains("<id>7</id>"), "{g}");
     }
@@ -234,19 +241,40 @@ mod tests {
             .publishing("/radar/state")
             .subscribing("/radar/cmd/attacked")
             .publishing("/radar/state");
-        assert_eq!(p.publish.iter().filter(|t| *t == "rt/radar/state").count(), 1);
+        assert_eq!(
+            p.publish.iter().filter(|t| *t == "rt/radar/state").count(),
+            1
+        );
         assert!(p.publish.contains(&"rr/radar/sim/*Reply".to_owned()));
         assert!(p.subscribe.contains(&"rq/radar/sim/*Request".to_owned()));
         let x = permissions_xml("/radar/sim", (0, 86_400), Domains::All, &p);
-        assert!(x.contains("<subject_name>CN=/radar/sim</subject_name>"), "{x}");
-        assert!(x.contains("<not_before>1970-01-01T00:00:00</not_before>"), "{x}");
-        assert!(x.contains("<not_after>1970-01-02T00:00:00</not_after>"), "{x}");
+        assert!(
+            x.contains("<subject_name>CN=/radar/sim</subject_name>"),
+            "{x}"
+        );
+        assert!(
+            x.contains("<not_before>1970-01-01T00:00:00</not_before>"),
+            "{x}"
+        );
+        assert!(
+            x.contains("<not_after>1970-01-02T00:00:00</not_after>"),
+            "{x}"
+        );
         // Publish before subscribe (the schema's order), then the default.
-        let (p_at, s_at) = (x.find("<publish>").unwrap_or(0), x.find("<subscribe>").unwrap_or(0));
+        let (p_at, s_at) = (
+            x.find("<publish>").unwrap_or(0),
+            x.find("<subscribe>").unwrap_or(0),
+        );
         assert!(0 < p_at && p_at < s_at, "{x}");
-        assert!(x.trim_end().ends_with("<default>DENY</default>\n    </grant>\n  </permissions>\n</dds>"));
+        assert!(
+            x.trim_end()
+                .ends_with("<default>DENY</default>\n    </grant>\n  </permissions>\n</dds>")
+        );
         // Nothing allowed: an explicit deny rule (a grant needs one), no allow rule.
         let x = permissions_xml("/x", (0, 1), Domains::One(3), &Permissions::default());
-        assert!(!x.contains("allow_rule") && x.contains("<deny_rule>"), "{x}");
+        assert!(
+            !x.contains("allow_rule") && x.contains("<deny_rule>"),
+            "{x}"
+        );
     }
 }

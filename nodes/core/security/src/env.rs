@@ -141,7 +141,11 @@ impl SecurityEnv {
                 let ks = Keystore::at(root);
                 let dir = ks.enclave_dir(&name);
                 let missing = if !root.is_dir() || !dir.is_dir() {
-                    Some(if root.is_dir() { dir.clone() } else { root.clone() })
+                    Some(if root.is_dir() {
+                        dir.clone()
+                    } else {
+                        root.clone()
+                    })
                 } else {
                     ENCLAVE_FILES
                         .iter()
@@ -215,8 +219,7 @@ mod tests {
 
     #[test]
     fn lookup_enforce_and_permissive() {
-        let root =
-            std::env::temp_dir().join(format!("radar-security-env-{}", std::process::id()));
+        let root = std::env::temp_dir().join(format!("radar-security-env-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let ks = Keystore::create(&root, crate::Domains::All).unwrap();
         ks.create_enclave(
@@ -245,15 +248,21 @@ mod tests {
         // An enclave that was never created: its directory is named.
         let err = enforce.resolve(Some("/radar/nope")).unwrap_err();
         assert!(
-            err.to_string()
-                .ends_with(&format!("missing {}", root.join("enclaves/radar/nope").display())),
+            err.to_string().ends_with(&format!(
+                "missing {}",
+                root.join("enclaves/radar/nope").display()
+            )),
             "{err}"
         );
         std::fs::remove_file(root.join("enclaves/radar/sim/permissions.p7s")).unwrap();
         let err = enforce.resolve(Some("/radar/sim")).unwrap_err();
         assert!(
-            err.to_string()
-                .contains(&root.join("enclaves/radar/sim/permissions.p7s").display().to_string()),
+            err.to_string().contains(
+                &root
+                    .join("enclaves/radar/sim/permissions.p7s")
+                    .display()
+                    .to_string()
+            ),
             "{err}"
         );
         let permissive = SecurityEnv {

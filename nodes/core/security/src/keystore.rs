@@ -383,7 +383,9 @@ mod tests {
         assert_eq!(ks.enclaves().unwrap(), ["/other", "/radar/sim"]);
         // A tampered permissions document no longer verifies.
         let p7s = dir.join("permissions.p7s");
-        let t = std::fs::read_to_string(&p7s).unwrap().replace("rt/*", "rt/x");
+        let t = std::fs::read_to_string(&p7s)
+            .unwrap()
+            .replace("rt/*", "rt/x");
         std::fs::write(&p7s, t).unwrap();
         let e = ks.verify_enclave("/radar/sim").unwrap_err();
         assert!(e.to_string().contains("permissions.p7s"), "{e}");

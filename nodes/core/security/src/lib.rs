@@ -103,10 +103,7 @@ pub fn validate_enclave_name(name: &str) -> Result<(), SecurityError> {
         if token.is_empty() {
             return bad("has an empty token (`//` or a trailing `/`)");
         }
-        if !token
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_')
-        {
+        if !token.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
             return bad("may hold only letters, digits, `_` and `/`");
         }
         if token.starts_with(|c: char| c.is_ascii_digit()) {
@@ -128,7 +125,9 @@ mod tests {
         for ok in ["/", "/radar", "/radar/sim", "/a_b/c1"] {
             assert!(validate_enclave_name(ok).is_ok(), "{ok}");
         }
-        for bad in ["", "radar", "/radar/", "//", "/1a", "/a-b", "/a__b", "/a/../b"] {
+        for bad in [
+            "", "radar", "/radar/", "//", "/1a", "/a-b", "/a__b", "/a/../b",
+        ] {
             let e = validate_enclave_name(bad).unwrap_err();
             assert!(e.to_string().contains("enclave name"), "{e}");
         }

@@ -82,7 +82,8 @@ pub fn certificate(
     let not_after = Asn1Time::from_unix(validity.1).map_err(ssl("the validity end"))?;
     b.set_not_before(&not_before)
         .map_err(ssl("the validity start"))?;
-    b.set_not_after(&not_after).map_err(ssl("the validity end"))?;
+    b.set_not_after(&not_after)
+        .map_err(ssl("the validity end"))?;
     if ca {
         let bc = BasicConstraints::new()
             .critical()
@@ -240,8 +241,14 @@ mod tests {
         let ca_key = new_key().unwrap();
         let ca = certificate(&ca_key, "test CA", validity(now), true, None).unwrap();
         let key = new_key().unwrap();
-        let cert = certificate(&key, "/radar/sim", validity(now), false, Some((&ca, &ca_key)))
-            .unwrap();
+        let cert = certificate(
+            &key,
+            "/radar/sim",
+            validity(now),
+            false,
+            Some((&ca, &ca_key)),
+        )
+        .unwrap();
         assert!(issued_by(&cert, &ca).unwrap());
         assert!(!issued_by(&ca, &cert).unwrap());
         assert_eq!(common_name(&cert).as_deref(), Some("/radar/sim"));
