@@ -11,7 +11,7 @@ use radar_security::{Domains, Keystore, Permissions};
 pub enum SecurityCommand {
     /// Create a keystore: one CA in the identity and permissions CA roles, and the governance
     /// document (SROS2's: authenticated, access-controlled, encrypted), signed, covering
-    /// every ROS domain (0–232).
+    /// every domain 0–230 (the most Cyclone DDS's security accepts).
     CreateKeystore {
         /// The keystore directory (may exist; must not hold a keystore).
         dir: PathBuf,

@@ -1,8 +1,14 @@
 /* A ROS 2-convention DDS peer on Cyclone DDS 0.10 (C, types from idlc): publishes or
  * subscribes one topic as rmw_cyclonedds would (topic rt/..., type pkg::msg::dds_::Name_,
- * XCDR1), on loopback only. Usage: see PEER_USAGE in peer_common.h. */
+ * XCDR1), on loopback only. Usage: see PEER_USAGE in peer_common.h.
+ *
+ * DDS Security as rmw_cyclonedds configures it: with ROS_SECURITY_ENABLE=true the participant
+ * loads Cyclone's builtin plugins (from PEER_SECURITY_LIB_DIR, the folder of
+ * libdds_security_auth.so) with the files of enclave ROS_SECURITY_ENCLAVE_OVERRIDE of the
+ * keystore ROS_SECURITY_KEYSTORE (the peer has no --ros-args). */
 #include <dds/dds.h>
 #include <stdbool.h>
+#include <unistd.h>
 
 #include "peer_common.h"
 
@@ -29,6 +35,59 @@ static const char *CONFIG =
     "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
     "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>"
     "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
+
+#ifndef PEER_SECURITY_LIB_DIR
+#define PEER_SECURITY_LIB_DIR "/usr/lib/x86_64-linux-gnu/libddsc0debian"
+#endif
+
+/* The enclave's files and the plugins as participant properties (dds.sec.*); 0 when security
+ * is off, 1 when set, -1 (after saying why) when the environment is incomplete. */
+static int peer_security(dds_qos_t *qos) {
+    static const struct { const char *prop, *file; } files[] = {
+        {"dds.sec.auth.identity_ca", "identity_ca.cert.pem"},
+        {"dds.sec.auth.identity_certificate", "cert.pem"},
+        {"dds.sec.auth.private_key", "key.pem"},
+        {"dds.sec.access.permissions_ca", "permissions_ca.cert.pem"},
+        {"dds.sec.access.governance", "governance.p7s"},
+        {"dds.sec.access.permissions", "permissions.p7s"},
+    };
+    static const struct { const char *kind, *lib, *init, *fini; } plugins[] = {
+        {"auth", "libdds_security_auth.so", "init_authentication", "finalize_authentication"},
+        {"crypto", "libdds_security_crypto.so", "init_crypto", "finalize_crypto"},
+        {"access", "libdds_security_ac.so", "init_access_control", "finalize_access_control"},
+    };
+    const char *on = getenv("ROS_SECURITY_ENABLE");
+    const char *ks = getenv("ROS_SECURITY_KEYSTORE");
+    const char *enclave = getenv("ROS_SECURITY_ENCLAVE_OVERRIDE");
+    char buf[1024];
+    size_t i;
+    if (!on || strcmp(on, "true")) return 0;
+    if (!ks || !*ks || !enclave || enclave[0] != '/') {
+        fprintf(stderr, "peer: ROS_SECURITY_ENABLE=true needs ROS_SECURITY_KEYSTORE and "
+                        "ROS_SECURITY_ENCLAVE_OVERRIDE (/enclave/name)\n");
+        return -1;
+    }
+    for (i = 0; i < sizeof files / sizeof files[0]; i++) {
+        snprintf(buf, sizeof buf, "file:%s/enclaves%s/%s", ks, enclave, files[i].file);
+        if (access(buf + 5, R_OK)) {
+            fprintf(stderr, "peer: enclave %s: missing %s\n", enclave, buf + 5);
+            return -1;
+        }
+        dds_qset_prop(qos, files[i].prop, buf);
+    }
+    for (i = 0; i < sizeof plugins / sizeof plugins[0]; i++) {
+        char name[64];
+        snprintf(buf, sizeof buf, "%s/%s", PEER_SECURITY_LIB_DIR, plugins[i].lib);
+        snprintf(name, sizeof name, "dds.sec.%s.library.path", plugins[i].kind);
+        dds_qset_prop(qos, name, buf);
+        snprintf(name, sizeof name, "dds.sec.%s.library.init", plugins[i].kind);
+        dds_qset_prop(qos, name, plugins[i].init);
+        snprintf(name, sizeof name, "dds.sec.%s.library.finalize", plugins[i].kind);
+        dds_qset_prop(qos, name, plugins[i].fini);
+    }
+    fprintf(stderr, "peer: DDS Security on, enclave %s\n", enclave);
+    return 1;
+}
 
 #define CHECK(x)                                                                          \
     do {                                                                                  \
@@ -123,7 +182,7 @@ int main(int argc, char **argv) {
     size_t i;
     int rc = peer_parse_args(argc, argv, &o);
     dds_entity_t dom, pp, topic;
-    dds_qos_t *qos;
+    dds_qos_t *qos, *pqos;
     dds_data_representation_id_t xcdr1 = DDS_DATA_REPRESENTATION_XCDR1;
     if (rc) return rc;
     for (i = 0; i < sizeof peer_types / sizeof peer_types[0]; i++)
@@ -136,7 +195,10 @@ int main(int argc, char **argv) {
     }
     peer_install_signals();
     CHECK(dom = dds_create_domain((dds_domainid_t)o.domain, CONFIG));
-    CHECK(pp = dds_create_participant((dds_domainid_t)o.domain, NULL, NULL));
+    pqos = dds_create_qos();
+    if (peer_security(pqos) < 0) return PEER_USAGE_ERROR;
+    CHECK(pp = dds_create_participant((dds_domainid_t)o.domain, pqos, NULL));
+    dds_delete_qos(pqos);
     {
         /* idlc names the type radar_msgs::msg::Observation; ROS 2 registers it as
          * radar_msgs::msg::dds_::Observation_ (idlc -t: no XTypes type information, so

@@ -20,11 +20,15 @@
 
 use crate::pki::xsd_datetime;
 
+/// The largest domain id [`Domains::All`] covers.
+pub const MAX_SECURE_DOMAIN: u16 = 230;
+
 /// The DDS domains a document covers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Domains {
-    /// Every valid ROS domain, 0–232 (an `id_range`): a keystore that works whatever
-    /// `ROS_DOMAIN_ID` a run uses.
+    /// Every domain 0–230 (an `id_range`): a keystore that works whatever `ROS_DOMAIN_ID` a
+    /// run uses. ROS allows 231 and 232 too, but Cyclone DDS's access control refuses a
+    /// document naming a domain above 230 (it cannot parse it), so those two stay outside.
     All,
     /// One domain (`<id>`), as `ros2 security` writes from `ROS_DOMAIN_ID`.
     One(u16),
@@ -35,7 +39,7 @@ impl Domains {
         match self {
             Self::All => format!(
                 "{indent}<domains>\n{indent}  <id_range>\n{indent}    <min>0</min>\n{indent}    \
-                 <max>232</max>\n{indent}  </id_range>\n{indent}</domains>\n"
+                 <max>{MAX_SECURE_DOMAIN}</max>\n{indent}  </id_range>\n{indent}</domains>\n"
             ),
             Self::One(id) => {
                 format!("{indent}<domains>\n{indent}  <id>{id}</id>\n{indent}</domains>\n")
@@ -222,7 +226,7 @@ mod tests {
     fn governance_is_sros2s() {
         let g = governance_xml(Domains::All);
         assert!(
-            g.contains("<min>0</min>") && g.contains("<max>232</max>"),
+            g.contains("<min>0</min>") && g.contains("<max>230</max>"),
             "{g}"
         );
         assert!(g.contains("<rtps_protection_kind>SIGN</rtps_protection_kind>"));
