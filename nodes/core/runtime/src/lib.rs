@@ -11,6 +11,10 @@
 //! * **Environment** ([`env`](mod@env)): `ROS_DOMAIN_ID` (0–232) and `ROS_AUTOMATIC_DISCOVERY_RANGE`;
 //!   `LOCALHOST` builds a loopback-only participant (RustDDS `with_only_networks(127.0.0.1)`:
 //!   no multicast socket, only 127.0.0.1 announced, unicast SPDP to 127.0.0.1).
+//! * **DDS Security** as rcl configures it: `ROS_SECURITY_ENABLE=true` secures the participant
+//!   with the enclave of `--ros-args --enclave NAME` in `ROS_SECURITY_KEYSTORE` (RustDDS's
+//!   builtin plugins); `ROS_SECURITY_STRATEGY=Enforce` makes a missing file an error naming it
+//!   (exit 2), `Permissive` runs unsecured with a warning ([`radar_security::env`]).
 //! * **Typed topics**: [`Node::publisher`]/[`Node::subscription`] take a
 //!   `radar_msgs::topics::Topic<M>`; the QoS conversion lives in one place ([`qos`]) and is
 //!   always explicit. Samples are exactly `M::to_cdr()` (DDS topic `rt/x/y`, type
