@@ -286,6 +286,7 @@ fn a_secure_graph_keeps_an_unauthenticated_injector_out_and_lets_its_enclaves_ec
     for e in [
         "/radar/actuator_attack",
         "/radar/launch",
+        "/radar/launch_recorder",
         "/radar/observer",
         "/radar/policy",
         "/radar/safety_monitor",

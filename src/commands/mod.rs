@@ -136,3 +136,51 @@ fn run_plain(cli: Cli) -> anyhow::Result<()> {
         Command::Reproduce(a) => reproduce::run(&a).map(drop),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::split_ros_args;
+
+    fn split(args: &[&str]) -> (Vec<String>, Vec<String>) {
+        split_ros_args(args.iter().map(|s| (*s).to_owned()).collect())
+    }
+
+    #[test]
+    fn ros_sections_are_split_off_as_rcl_splits_them() {
+        let (program, ros) = split(&[
+            "radar",
+            "topic",
+            "echo",
+            "/radar/state",
+            "--ros-args",
+            "--enclave",
+            "/radar/observer",
+            "--",
+            "-n",
+            "3",
+            "--ros-args",
+            "--log-level",
+            "debug",
+        ]);
+        assert_eq!(
+            program,
+            ["radar", "topic", "echo", "/radar/state", "-n", "3"]
+        );
+        assert_eq!(
+            ros,
+            [
+                "--ros-args",
+                "--enclave",
+                "/radar/observer",
+                "--",
+                "--ros-args",
+                "--log-level",
+                "debug"
+            ]
+        );
+        // A lone `--` outside a section, and argv[0], stay the program's.
+        let (program, ros) = split(&["--ros-args", "launch", "--", "x"]);
+        assert_eq!(program, ["--ros-args", "launch", "--", "x"]);
+        assert!(ros.is_empty());
+    }
+}

@@ -492,8 +492,10 @@ fn check_alive(children: &mut [ChildNode], allow_sim_done: bool) -> Result<(), L
 /// (log time = receive time, publish time = source timestamp) to the bag, which is finished
 /// at the end, also when the run fails.
 pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
+    // The recorder's own participant (secure runs), dropped after the recorder.
+    let mut recorder_node: Option<Node> = None;
     let mut recorder: Option<LiveRecorder> = None;
-    let result = launch_inner(opts, &mut recorder);
+    let result = launch_inner(opts, &mut recorder, &mut recorder_node);
     match recorder.as_mut().map(LiveRecorder::finish) {
         Some(Err(e)) if result.is_ok() => Err(e),
         Some(Err(e)) => {
@@ -507,6 +509,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
 fn launch_inner(
     opts: &LaunchOptions,
     recorder: &mut Option<LiveRecorder>,
+    recorder_node: &mut Option<Node>,
 ) -> Result<LaunchReport, LaunchError> {
     opts.attack
         .validate()
@@ -593,6 +596,14 @@ fn launch_inner(
             ("ROS_SECURITY_KEYSTORE", root.as_str()),
         ]);
     }
+    let mut recorder_args = launcher_args.clone();
+    if keystore.is_some() {
+        recorder_args.extend(["--enclave".to_owned(), format!("{ns}/launch_recorder")]);
+    }
+    let recorder_vars: Vec<(String, String)> = launcher_vars
+        .iter()
+        .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+        .collect();
     let mut node: Node = NodeOptions::new("launch")
         .namespace("/radar")
         .args(launcher_args)
@@ -617,8 +628,27 @@ fn launch_inner(
     if let Some(dir) = &opts.record {
         let mut rec = LiveRecorder::create(dir, LiveRecorder::options(LIVE_CHUNK_MAX_AGE))
             .map_err(|e| LaunchError::Io(format!("--record {e}")))?;
-        for t in GRAPH_RECORDED {
-            rec.record(&mut node, t)?;
+        if keystore.is_some() {
+            // Under DDS Security the recorder reads on a participant of its own (its own enclave):
+            // RustDDS 0.15 delivers nothing of a secure writer to a participant holding two
+            // readers of its topic (here the launcher's and the recorder's `/radar/state`).
+            let rn = recorder_node.insert(
+                NodeOptions::new("launch_recorder")
+                    .namespace("/radar")
+                    .args(recorder_args)
+                    .env(recorder_vars)
+                    .parameter_services(false)
+                    .handle_signals(false)
+                    .build()
+                    .map_err(|e| LaunchError::Io(e.to_string()))?,
+            );
+            for t in GRAPH_RECORDED {
+                rec.record(rn, t)?;
+            }
+        } else {
+            for t in GRAPH_RECORDED {
+                rec.record(&mut node, t)?;
+            }
         }
         // The launcher reads the summaries itself and hands them in.
         rec.add(&topics::EPISODE.info())?;

@@ -2,7 +2,8 @@
 //!
 //! Enclaves are named after the nodes' fully qualified names, as SROS2 does: `/radar/sim`,
 //! `/radar/sensor_attack`, `/radar/actuator_attack`, `/radar/policy`,
-//! `/radar/safety_monitor`, and the launcher's own `/radar/launch` (with `--namespace /car1`:
+//! `/radar/safety_monitor`, the launcher's own `/radar/launch` and its recorder's
+//! `/radar/launch_recorder` (with `--namespace /car1`:
 //! `/car1/sim`, …). Each enclave may publish only the topics its node writes and subscribe
 //! only to those it reads, besides what every ROS 2 node needs ([`Permissions::node`]): the
 //! policy cannot write the commands the plant applies, an attack node cannot write the plant's
@@ -26,13 +27,14 @@ pub enum KeystoreChoice {
 }
 
 /// The graph's nodes that [`graph_permissions`] knows, besides the launcher.
-const PROFILED: [&str; 7] = [
+const PROFILED: [&str; 8] = [
     "sim",
     "sensor_attack",
     "actuator_attack",
     "policy",
     "safety_monitor",
     "launch",
+    "launch_recorder",
     "trainer",
 ];
 
@@ -93,8 +95,9 @@ pub fn node_permissions(ns: &str, node: &str) -> Option<Permissions> {
                 topics::ATTACK_ACTUATOR.info(),
             ];
         }
-        "launch" => {
-            // The launcher reads the states and summaries, and records every graph topic.
+        "launch" | "launch_recorder" => {
+            // The launcher reads the states and summaries, and (its recorder, a participant of
+            // its own) records every graph topic.
             pubs = Vec::new();
             subs = crate::GRAPH_RECORDED
                 .iter()
@@ -129,13 +132,14 @@ pub fn default_permissions(enclave: &str) -> Permissions {
     }
 }
 
-/// The enclave names of a launch in namespace `ns`: the five nodes' and the launcher's.
+/// The enclave names of a launch in namespace `ns`: the five nodes', the launcher's and its
+/// recorder's.
 pub fn graph_enclaves(ns: &str) -> Vec<(&'static str, String)> {
     let ns = ns.trim_end_matches('/');
     crate::NODES
         .iter()
         .map(|(name, _)| *name)
-        .chain(["launch"])
+        .chain(["launch", "launch_recorder"])
         .map(|name| (name, format!("{ns}/{name}")))
         .collect()
 }
