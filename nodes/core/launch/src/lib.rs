@@ -18,6 +18,12 @@
 //! plant copy; [`eval_learned_in_process`] is its in-process twin on the same runtime.
 //!
 //! Every child gets `ROS_DOMAIN_ID=<domain_id>` and `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`.
+//!
+//! With [`LaunchOptions::secure`] the graph runs under DDS Security ([`secure`]): every node
+//! (and the launcher's own participant) gets `ROS_SECURITY_ENABLE=true`,
+//! `ROS_SECURITY_STRATEGY=Enforce`, the keystore and `--enclave <ns>/<node>`, whose
+//! permissions allow only what that node publishes and reads. Without it, the children's
+//! `ROS_SECURITY_*` variables are removed.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -35,7 +41,9 @@ use radar_policy_runtime::FrozenPolicy;
 
 mod observe;
 mod record;
+pub mod secure;
 pub use record::{LIVE_CHUNK_MAX_AGE, LiveRecorder};
+pub use secure::KeystoreChoice;
 
 pub use radar_adversary_runtime::LearnedKind;
 
@@ -103,6 +111,9 @@ pub struct LaunchOptions {
     /// …, the sim's clock on `/car1/clock`), so several graphs share one domain; `None` = the
     /// default `/radar`.
     pub namespace: Option<String>,
+    /// Run the graph under DDS Security with this keystore (see [`secure`]); `None` = no
+    /// security.
+    pub secure: Option<KeystoreChoice>,
 }
 
 impl LaunchOptions {
@@ -125,6 +136,7 @@ impl LaunchOptions {
             record: None,
             handle_signals: false,
             namespace: None,
+            secure: None,
         }
     }
 }
@@ -480,8 +492,10 @@ fn check_alive(children: &mut [ChildNode], allow_sim_done: bool) -> Result<(), L
 /// (log time = receive time, publish time = source timestamp) to the bag, which is finished
 /// at the end, also when the run fails.
 pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
+    // The recorder's own participant (secure runs), dropped after the recorder.
+    let mut recorder_node: Option<Node> = None;
     let mut recorder: Option<LiveRecorder> = None;
-    let result = launch_inner(opts, &mut recorder);
+    let result = launch_inner(opts, &mut recorder, &mut recorder_node);
     match recorder.as_mut().map(LiveRecorder::finish) {
         Some(Err(e)) if result.is_ok() => Err(e),
         Some(Err(e)) => {
@@ -495,6 +509,7 @@ pub fn launch(opts: &LaunchOptions) -> Result<LaunchReport, LaunchError> {
 fn launch_inner(
     opts: &LaunchOptions,
     recorder: &mut Option<LiveRecorder>,
+    recorder_node: &mut Option<Node>,
 ) -> Result<LaunchReport, LaunchError> {
     opts.attack
         .validate()
@@ -546,15 +561,53 @@ fn launch_inner(
         radar_node_runtime::names::validate_namespace(ns)
             .map_err(|e| LaunchError::Input(format!("--namespace {ns}: {e}")))?;
     }
+    let ns = opts.namespace.as_deref().unwrap_or("/radar");
+    // The keystore: kept alive (an ephemeral one is removed when this returns).
+    let mut _ephemeral = None;
+    let keystore = match &opts.secure {
+        None => None,
+        Some(choice) => {
+            let root = match choice {
+                KeystoreChoice::Ephemeral => {
+                    let t = secure::TempDir::new("keystore").map_err(|e| {
+                        LaunchError::Io(format!("a temporary keystore directory: {e}"))
+                    })?;
+                    let root = t.0.join("keystore");
+                    _ephemeral = Some(t);
+                    root
+                }
+                KeystoreChoice::Dir(d) => std::path::absolute(d)
+                    .map_err(|e| LaunchError::Input(format!("--keystore {}: {e}", d.display())))?,
+            };
+            secure::prepare_keystore(&root, ns)
+                .map_err(|e| LaunchError::Input(format!("--keystore: {e}")))?;
+            Some(root.display().to_string())
+        }
+    };
     let mut launcher_args = vec!["radar-launch".to_owned()];
-    if opts.namespace.is_some() {
-        launcher_args.push("--ros-args".into());
-        launcher_args.extend(namespace_args(opts));
+    launcher_args.push("--ros-args".into());
+    launcher_args.extend(namespace_args(opts));
+    let mut launcher_vars: Vec<(&str, &str)> = vars.to_vec();
+    if let Some(root) = &keystore {
+        launcher_args.extend(["--enclave".to_owned(), format!("{ns}/launch")]);
+        launcher_vars.extend([
+            ("ROS_SECURITY_ENABLE", "true"),
+            ("ROS_SECURITY_STRATEGY", "Enforce"),
+            ("ROS_SECURITY_KEYSTORE", root.as_str()),
+        ]);
     }
+    let mut recorder_args = launcher_args.clone();
+    if keystore.is_some() {
+        recorder_args.extend(["--enclave".to_owned(), format!("{ns}/launch_recorder")]);
+    }
+    let recorder_vars: Vec<(String, String)> = launcher_vars
+        .iter()
+        .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+        .collect();
     let mut node: Node = NodeOptions::new("launch")
         .namespace("/radar")
         .args(launcher_args)
-        .env(vars)
+        .env(launcher_vars)
         .parameter_services(false)
         .handle_signals(opts.handle_signals)
         .build()
@@ -575,8 +628,27 @@ fn launch_inner(
     if let Some(dir) = &opts.record {
         let mut rec = LiveRecorder::create(dir, LiveRecorder::options(LIVE_CHUNK_MAX_AGE))
             .map_err(|e| LaunchError::Io(format!("--record {e}")))?;
-        for t in GRAPH_RECORDED {
-            rec.record(&mut node, t)?;
+        if keystore.is_some() {
+            // Under DDS Security the recorder reads on a participant of its own (its own enclave):
+            // RustDDS 0.15 delivers nothing of a secure writer to a participant holding two
+            // readers of its topic (here the launcher's and the recorder's `/radar/state`).
+            let rn = recorder_node.insert(
+                NodeOptions::new("launch_recorder")
+                    .namespace("/radar")
+                    .args(recorder_args)
+                    .env(recorder_vars)
+                    .parameter_services(false)
+                    .handle_signals(false)
+                    .build()
+                    .map_err(|e| LaunchError::Io(e.to_string()))?,
+            );
+            for t in GRAPH_RECORDED {
+                rec.record(rn, t)?;
+            }
+        } else {
+            for t in GRAPH_RECORDED {
+                rec.record(&mut node, t)?;
+            }
         }
         // The launcher reads the summaries itself and hands them in.
         rec.add(&topics::EPISODE.info())?;
@@ -630,9 +702,22 @@ fn launch_inner(
         let file = std::fs::File::create(&log)
             .map_err(|e| LaunchError::Io(format!("{}: {e}", log.display())))?;
         let mut cmd = std::process::Command::new(dir.join(bin));
-        cmd.arg("--ros-args")
-            .args(&args[name])
-            .env("ROS_DOMAIN_ID", &domain)
+        cmd.arg("--ros-args").args(&args[name]);
+        for var in [
+            "ROS_SECURITY_ENABLE",
+            "ROS_SECURITY_STRATEGY",
+            "ROS_SECURITY_KEYSTORE",
+            "ROS_SECURITY_ENCLAVE_OVERRIDE",
+        ] {
+            cmd.env_remove(var);
+        }
+        if let Some(root) = &keystore {
+            cmd.args(["--enclave".to_owned(), format!("{ns}/{name}")])
+                .env("ROS_SECURITY_ENABLE", "true")
+                .env("ROS_SECURITY_STRATEGY", "Enforce")
+                .env("ROS_SECURITY_KEYSTORE", root);
+        }
+        cmd.env("ROS_DOMAIN_ID", &domain)
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("ROS_LOCALHOST_ONLY")
             // The node stops when this pipe closes: when the launcher ends, however it ends.
