@@ -57,7 +57,7 @@ pub struct LaunchArgs {
     #[arg(long, value_name = "NS")]
     namespace: Option<String>,
     /// Run the graph under DDS Security (SROS2): every node authenticated with its own
-    /// enclave (<ns>/sim, …, the launcher's <ns>/launch), allowed only the topics it uses,
+    /// enclave (`<ns>/sim`, …, the launcher's `<ns>/launch`), allowed only the topics it uses,
     /// every payload encrypted; a participant without an enclave of the keystore can neither
     /// read nor write the graph's topics. Also on when ROS_SECURITY_ENABLE=true. The
     /// keystore: --keystore, else ROS_SECURITY_KEYSTORE, else a throw-away one for this run.
