@@ -12,7 +12,9 @@
 //! Every run trains from the same seed. It prints, per method, the median, lowest and highest
 //! environment steps/s over the runs, the median time relative to PPO's (when PPO is among the
 //! methods), and the median seconds in rollouts, in updates, and of the adversary's update on
-//! its own thread (it overlaps the victim's update). With a method that trains against the
+//! its own thread (it overlaps the victim's update). It then times one gradient step of the
+//! policy and critics through the Rust path that training takes and through libtorch's
+//! autograd (the reference it is checked against). With a method that trains against the
 //! learned adversary among them, it also times one adversary gradient step through the Rust
 //! path that training takes and through libtorch's autograd (the reference it is checked
 //! against).
@@ -130,6 +132,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    let (rust, torch) = radar_learn::train::gradient_step_milliseconds(15)?;
+    println!(
+        "policy and critics' gradient step (2x256 nets + cost head, 64 samples, best of 15 x 20): \
+         Rust {rust:.2} ms, libtorch autograd {torch:.2} ms ({:.2}x)",
+        torch / rust
+    );
     if methods
         .iter()
         .any(|m| TrainConfig::for_method(*m).uses_adversary())

@@ -52,6 +52,7 @@ use crate::adversary::{
 };
 use crate::config::{BetaSchedule, CostCritic, Method, TrainConfig, linear_ramp};
 use crate::cpo::{self, CpoBatch, CpoStats};
+use crate::mlp_grad::{self, LossConsts};
 use crate::sa;
 use crate::smoothing::{SmoothingCertificate, certificate};
 use crate::{ActorCritic, ActorCriticConfig, ExportInfo, LearnError, ObsNormalizer, frozen_parts};
@@ -245,6 +246,46 @@ pub struct Trainer {
     obs_noise: Option<f64>,
     /// Run a learned adversary's update beside the victim's ([`crate::learner_threads`]).
     parallel: bool,
+    /// The Rust loss and gradient ([`crate::mlp_grad`]) for every method but `cpo` and
+    /// `sa_ppo`; `None`: libtorch's autograd.
+    fast: Option<FastGrad>,
+}
+
+/// The Rust gradient path's layout and buffers.
+#[derive(Debug)]
+struct FastGrad {
+    layout: mlp_grad::Layout,
+    ws: mlp_grad::Workspace,
+    grad: Vec<f32>,
+}
+
+impl FastGrad {
+    /// The Rust path for `ac` with optimiser `adam`, when it applies to `method`.
+    fn for_method(
+        method: Method,
+        ac: &ActorCritic,
+        adam: &Adam,
+    ) -> Result<Option<Self>, LearnError> {
+        if matches!(method, Method::Cpo | Method::SaPpo) {
+            return Ok(None);
+        }
+        let c = ac.config();
+        let shape = mlp_grad::Shape {
+            obs_dim: c.obs_dim,
+            act_dim: c.act_dim,
+            pi_hidden: &c.pi_hidden,
+            v_hidden: &c.v_hidden,
+            activation: c.activation,
+            cost_head: c.cost_critic.then_some(c.cost_head_on_value_trunk),
+        };
+        let layout = mlp_grad::Layout::new(|name| adam.slot(name), adam.len(), &shape)
+            .map_err(|e| LearnError::Input(format!("internal bug: actor-critic layout: {e}")))?;
+        Ok(Some(FastGrad {
+            layout,
+            ws: mlp_grad::Workspace::default(),
+            grad: vec![0.0; adam.len()],
+        }))
+    }
 }
 
 /// Rollout storage for one update (time-major: index `t * n + i`).
@@ -303,6 +344,7 @@ impl Trainer {
             vars.retain(|(n, _)| !n.starts_with("pi."));
         }
         let adam = Adam::new(vars, cfg.lr)?;
+        let fast = FastGrad::for_method(cfg.method, &ac, &adam)?;
         let norm = ObsNormalizer::new(spec.obs_dim, cfg.obs_clip)?;
         let act_scale = spec
             .action_low
@@ -352,6 +394,7 @@ impl Trainer {
             adv,
             obs_noise,
             parallel: crate::learner_threads() > 1,
+            fast,
         })
     }
 
@@ -360,6 +403,13 @@ impl Trainer {
     /// runs beside the victim's. The result is the same either way.
     pub fn set_learner_threads(&mut self, threads: usize) {
         self.parallel = threads > 1;
+    }
+
+    /// Computes the policy's and critics' gradients through libtorch's autograd instead of
+    /// the Rust path (the reference it is tested against; slower). No effect on `cpo` and
+    /// `sa_ppo`, which always use libtorch.
+    pub fn use_torch_gradient(&mut self) {
+        self.fast = None;
     }
 
     /// Environment steps trained.
@@ -748,56 +798,72 @@ impl Trainer {
             rows.extend_from_slice(&ro.act[a..a + ad as usize]);
             rows.extend([ro.logp[i], adv[i] as f32, ret_r[i] as f32, ret_c[i] as f32]);
         }
-        let rows = to_tensor(&rows, &[b as i64, width])?;
+        // The Rust gradient serves every method here but sa_ppo (its regulariser's PGD runs
+        // through libtorch's autograd); the table goes to libtorch only for that path.
+        let rust = sa_eps_of(&self.cfg, self.steps).is_none() && self.fast.is_some();
+        let rows_t = if rust {
+            None
+        } else {
+            Some(to_tensor(&rows, &[b as i64, width])?)
+        };
 
         let mut idx: Vec<i64> = (0..b as i64).collect();
         let mb = self.cfg.minibatch;
         let clip = self.cfg.clip_range;
         let (mut pl, mut vl, mut cl, mut kl, mut cf, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         // sa_ppo: the regulariser's ε for this update (None for every other method).
-        let sa_eps = (self.cfg.method == Method::SaPpo)
-            .then(|| sa::sa_epsilon(&self.cfg.sa, self.steps, self.cfg.total_steps));
+        let sa_eps = sa_eps_of(&self.cfg, self.steps);
         let mut sr = 0.0;
         let mut log_ratios = vec![0f32; mb];
+        let k = LossConsts {
+            clip: clip as f32,
+            vf_coef: self.cfg.vf_coef as f32,
+            ent_coef: self.cfg.ent_coef as f32,
+        };
         for _ in 0..self.cfg.epochs {
             idx.shuffle(&mut self.rng);
             for chunk in idx.chunks(mb) {
-                let batch = rows.f_index_select(0, &Tensor::from_slice(chunk))?;
-                let col = |j: i64| batch.f_select(1, od + ad + j);
-                let o = batch.f_narrow(1, 0, od)?;
-                let a = batch.f_narrow(1, od, ad)?;
-                let lp = self.ac.log_prob(&o, &a)?;
-                let log_ratio = &lp - &col(0)?;
-                let ratio = log_ratio.f_exp()?;
-                let adv_mb = col(1)?;
-                let surr1 = &ratio * &adv_mb;
-                let surr2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)? * &adv_mb;
-                let policy_loss = -surr1.f_minimum(&surr2)?.f_mean(Kind::Float)?;
-                let (v, c) = self.ac.values(&o)?;
-                let value_loss = (v - col(2)?).f_square()?.f_mean(Kind::Float)?;
-                let mut loss = &policy_loss + &value_loss * self.cfg.vf_coef;
-                if let Some(c) = c {
-                    let cost_loss = (c - col(3)?).f_square()?.f_mean(Kind::Float)?;
-                    cl += cost_loss.f_double_value(&[])?;
-                    loss += cost_loss * self.cfg.vf_coef;
+                let n = chunk.len();
+                if let (Some(f), None) = (self.fast.as_mut(), &rows_t) {
+                    let batch = mlp_grad::Minibatch {
+                        rows: &rows,
+                        index: chunk,
+                    };
+                    let params = self.adam.params()?;
+                    let l = f.ws.loss_and_grad(params, &f.layout, batch, k, &mut f.grad);
+                    self.adam.step_with(&f.grad, self.cfg.max_grad_norm)?;
+                    pl += l.policy;
+                    vl += l.value;
+                    cl += l.cost;
+                    let (kk, c) = ratio_stats(f.ws.log_ratios(), clip);
+                    kl += kk;
+                    cf += c;
+                    count += 1.0;
+                    continue;
                 }
-                if self.cfg.ent_coef > 0.0 {
-                    loss -= self.ac.entropy()? * self.cfg.ent_coef;
+                let Some(rows_t) = &rows_t else {
+                    continue;
+                };
+                let batch = rows_t.f_index_select(0, &Tensor::from_slice(chunk))?;
+                let t = torch_loss(&self.ac, &batch, (od, ad), k)?;
+                let mut loss = t.total;
+                if let Some(c) = &t.cost {
+                    cl += c.f_double_value(&[])?;
                 }
                 if let Some(eps) = sa_eps {
+                    let o = batch.f_narrow(1, 0, od)?;
                     let reg = sa::regulariser(&self.ac, &o, eps, &self.cfg.sa, &mut self.rng)?;
                     sr += reg.f_double_value(&[])?;
                     loss += reg * self.cfg.sa.kappa;
                 }
                 self.adam.step(&loss, self.cfg.max_grad_norm)?;
-                pl += policy_loss.f_double_value(&[])?;
-                vl += value_loss.f_double_value(&[])?;
+                pl += t.policy.f_double_value(&[])?;
+                vl += t.value.f_double_value(&[])?;
                 // Diagnostics from the minibatch's log-ratios, in Rust (a handful of libtorch
                 // reductions per minibatch cost more than the numbers are worth).
-                let n = chunk.len();
-                log_ratio.f_detach()?.f_copy_data(&mut log_ratios, n)?;
-                let (k, c) = ratio_stats(&log_ratios[..n], clip);
-                kl += k;
+                t.log_ratio.f_detach()?.f_copy_data(&mut log_ratios, n)?;
+                let (kk, c) = ratio_stats(&log_ratios[..n], clip);
+                kl += kk;
                 cf += c;
                 count += 1.0;
             }
@@ -1178,6 +1244,122 @@ impl Trainer {
 /// their mean cost, else the per-step cost rate times the horizon.
 /// Schulman's low-variance estimator of KL(old ‖ new), mean of (ρ − 1) − log ρ, and the
 /// fraction of samples with |ρ − 1| > clip, from the log-ratios log ρ.
+/// Times one PPO minibatch step's loss and gradient (64 samples, Table 2's 2×256 networks with
+/// a cost head, lane keeping's sizes) through the Rust path and through libtorch's autograd:
+/// the best of `rounds` × 20 steps each way, milliseconds per step.
+pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64), LearnError> {
+    crate::torch_single_thread();
+    let cfg = TrainConfig::for_method(Method::Radar);
+    let t = Trainer::new(
+        cfg,
+        EnvParams::defaults(radar_envs::EnvKind::LaneKeeping),
+        1,
+    )?;
+    let Some(f) = t.fast.as_ref() else {
+        return Err(LearnError::Input(
+            "internal bug: radar has no Rust gradient path".into(),
+        ));
+    };
+    let (od, ad) = (t.spec.obs_dim, t.spec.act_dim);
+    let width = od + ad + 4;
+    let b = 256usize;
+    // A fixed table of plausible samples: the values matter only for the clip branches.
+    let rows: Vec<f32> = (0..b * width)
+        .map(|i| {
+            ((i * 37 % 101) as f32 / 101.0 - 0.5) * if i % width == od + ad { 0.1 } else { 2.0 }
+        })
+        .collect();
+    let index: Vec<i64> = (0..64).map(|i| (i * 3 % b) as i64).collect();
+    let k = LossConsts {
+        clip: t.cfg.clip_range as f32,
+        vf_coef: t.cfg.vf_coef as f32,
+        ent_coef: t.cfg.ent_coef as f32,
+    };
+    let mut ws = mlp_grad::Workspace::default();
+    let mut grad = vec![0f32; f.layout.total];
+    let p = t.adam.params()?.to_vec();
+    let table = to_tensor(&rows, &[b as i64, width as i64])?;
+    let vars: Vec<Tensor> = t.ac.var_store().variables().into_values().collect();
+    let (mut rust, mut torch) = (f64::MAX, f64::MAX);
+    for _ in 0..rounds.max(1) {
+        let clock = Instant::now();
+        for _ in 0..20 {
+            let mb = mlp_grad::Minibatch {
+                rows: &rows,
+                index: &index,
+            };
+            ws.loss_and_grad(&p, &f.layout, mb, k, &mut grad);
+        }
+        rust = rust.min(clock.elapsed().as_secs_f64() * 50.0);
+        let clock = Instant::now();
+        for _ in 0..20 {
+            let batch = table.f_index_select(0, &Tensor::from_slice(&index))?;
+            let l = torch_loss(&t.ac, &batch, (od as i64, ad as i64), k)?;
+            Tensor::f_run_backward(&[&l.total], &vars, false, false)?;
+        }
+        torch = torch.min(clock.elapsed().as_secs_f64() * 50.0);
+    }
+    Ok((rust, torch))
+}
+
+/// sa_ppo's regulariser ε at `steps` (None for every other method).
+fn sa_eps_of(cfg: &TrainConfig, steps: u64) -> Option<f64> {
+    (cfg.method == Method::SaPpo).then(|| sa::sa_epsilon(&cfg.sa, steps, cfg.total_steps))
+}
+
+/// PPO's minibatch loss through libtorch (the reference of [`crate::mlp_grad`]).
+pub(crate) struct TorchLoss {
+    /// Policy loss + vf_coef · (value loss + cost loss) − ent_coef · entropy.
+    pub(crate) total: Tensor,
+    pub(crate) policy: Tensor,
+    pub(crate) value: Tensor,
+    pub(crate) cost: Option<Tensor>,
+    pub(crate) log_ratio: Tensor,
+}
+
+/// The loss of `batch`, rows of `Trainer::learn`'s sample table (observation, action,
+/// behaviour log-likelihood, advantage, return, cost return), `dims` = (obs_dim, act_dim).
+pub(crate) fn torch_loss(
+    ac: &ActorCritic,
+    batch: &Tensor,
+    (od, ad): (i64, i64),
+    k: LossConsts,
+) -> Result<TorchLoss, LearnError> {
+    let col = |j: i64| batch.f_select(1, od + ad + j);
+    let o = batch.f_narrow(1, 0, od)?;
+    let a = batch.f_narrow(1, od, ad)?;
+    let lp = ac.log_prob(&o, &a)?;
+    let log_ratio = &lp - &col(0)?;
+    let ratio = log_ratio.f_exp()?;
+    let adv_mb = col(1)?;
+    let clip = f64::from(k.clip);
+    let surr1 = &ratio * &adv_mb;
+    let surr2 = ratio.f_clamp(1.0 - clip, 1.0 + clip)? * &adv_mb;
+    let policy = -surr1.f_minimum(&surr2)?.f_mean(Kind::Float)?;
+    let (v, c) = ac.values(&o)?;
+    let value = (v - col(2)?).f_square()?.f_mean(Kind::Float)?;
+    let vf = f64::from(k.vf_coef);
+    let mut total = &policy + &value * vf;
+    let cost = match c {
+        Some(c) => {
+            let cost = (c - col(3)?).f_square()?.f_mean(Kind::Float)?;
+            total += &cost * vf;
+            Some(cost)
+        }
+        None => None,
+    };
+    if k.ent_coef > 0.0 {
+        total -= ac.entropy()? * f64::from(k.ent_coef);
+    }
+    Ok(TorchLoss {
+        total,
+        policy,
+        value,
+        cost,
+        log_ratio,
+    })
+}
+
 fn ratio_stats(log_ratios: &[f32], clip: f64) -> (f64, f64) {
     let n = log_ratios.len().max(1) as f64;
     let (mut kl, mut clipped) = (0.0, 0.0);

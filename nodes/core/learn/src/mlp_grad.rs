@@ -1,0 +1,653 @@
+//! PPO's minibatch loss and its gradient for the Gaussian actor-critic, written out in Rust
+//! (f32).
+//!
+//! Every method but `cpo` and `sa_ppo` takes `epochs × rollout / minibatch` gradient steps per
+//! update (320 at Table 2's settings), each over 64 samples of a 2×256 policy and a 2×256 value
+//! net. At that size libtorch spends about as long in per-operation overhead and autograd
+//! bookkeeping as in the products themselves. This module computes the loss of
+//! `Trainer::learn`'s libtorch path — the clipped surrogate of the diagonal Gaussian on the
+//! policy MLP's mean with its state-independent log-std, the value net's squared error, the
+//! cost critic's (a head on the value trunk or a net of its own), the entropy bonus — and its
+//! gradient with respect to every variable, in one forward pass that keeps the activations and
+//! one backward pass, on the optimiser's flat buffers.
+//!
+//! Arithmetic: the products are [`crate::kernels`]' fused multiply-add chains in a fixed order,
+//! so the AVX2 and portable paths give the same bits and a run repeats to the bit. The order
+//! differs from libtorch's, so the two paths agree to rounding (the unit tests check every
+//! gradient against libtorch's autograd), not bit for bit.
+
+use std::ops::Range;
+
+use radar_policy_runtime::Activation;
+
+use crate::kernels::{
+    Dense, dense_forward, exp_f32, fma_available, linear_backward, sized, transpose,
+};
+
+/// The cost critic's variables.
+#[derive(Debug, Clone)]
+pub(crate) enum CostLayout {
+    None,
+    /// `c.out` on the value net's last hidden layer.
+    Head(Dense),
+    /// A trunk of its own, then `c.out`.
+    Net(Vec<Dense>, Dense),
+}
+
+/// Where each variable of the actor-critic lies in the flat buffer.
+#[derive(Debug, Clone)]
+pub(crate) struct Layout {
+    pub(crate) activation: Activation,
+    pub(crate) obs_dim: usize,
+    pub(crate) act_dim: usize,
+    pub(crate) pi: Vec<Dense>,
+    pub(crate) mean: Dense,
+    pub(crate) log_std: Range<usize>,
+    pub(crate) v: Vec<Dense>,
+    pub(crate) v_out: Dense,
+    pub(crate) cost: CostLayout,
+    pub(crate) total: usize,
+}
+
+/// What [`Layout::new`] needs to know of the networks.
+#[derive(Debug, Clone)]
+pub(crate) struct Shape<'a> {
+    pub(crate) obs_dim: usize,
+    pub(crate) act_dim: usize,
+    pub(crate) pi_hidden: &'a [usize],
+    pub(crate) v_hidden: &'a [usize],
+    pub(crate) activation: Activation,
+    /// `None`: no cost critic; `Some(true)`: a head on the value trunk; `Some(false)`: a net.
+    pub(crate) cost_head: Option<bool>,
+}
+
+impl Layout {
+    /// The layout from the optimiser's slots (`slot(name)` gives a variable's range, `total`
+    /// the buffer's length), with [`crate::ActorCritic`]'s variable names. Every variable
+    /// must exist with its size.
+    pub(crate) fn new(
+        slot: impl Fn(&str) -> Option<Range<usize>>,
+        total: usize,
+        shape: &Shape<'_>,
+    ) -> Result<Self, String> {
+        let get = |name: &str, len: usize| -> Result<Range<usize>, String> {
+            let r = slot(name).ok_or_else(|| format!("no variable {name}"))?;
+            if r.len() != len {
+                return Err(format!("{name} has {} values, expected {len}", r.len()));
+            }
+            Ok(r)
+        };
+        let dense = |name: &str, inp: usize, out: usize| -> Result<Dense, String> {
+            Ok(Dense {
+                inp,
+                out,
+                w: get(&format!("{name}.weight"), inp * out)?,
+                b: get(&format!("{name}.bias"), out)?,
+            })
+        };
+        let trunk = |prefix: &str, widths: &[usize]| -> Result<(Vec<Dense>, usize), String> {
+            let mut layers = Vec::with_capacity(widths.len());
+            let mut inp = shape.obs_dim;
+            for (i, &w) in widths.iter().enumerate() {
+                layers.push(dense(&format!("{prefix}.{}", 2 * i), inp, w)?);
+                inp = w;
+            }
+            Ok((layers, inp))
+        };
+        let (pi, pi_top) = trunk("pi", shape.pi_hidden)?;
+        let (v, v_top) = trunk("v", shape.v_hidden)?;
+        let cost = match shape.cost_head {
+            None => CostLayout::None,
+            Some(true) => CostLayout::Head(dense("c.out", v_top, 1)?),
+            Some(false) => {
+                let (c, c_top) = trunk("c", shape.v_hidden)?;
+                CostLayout::Net(c, dense("c.out", c_top, 1)?)
+            }
+        };
+        Ok(Layout {
+            activation: shape.activation,
+            obs_dim: shape.obs_dim,
+            act_dim: shape.act_dim,
+            mean: dense("pi.mean", pi_top, shape.act_dim)?,
+            log_std: get("pi.log_std", shape.act_dim)?,
+            pi,
+            v_out: dense("v.out", v_top, 1)?,
+            v,
+            cost,
+            total,
+        })
+    }
+}
+
+/// One minibatch: rows of a packed sample table, each `obs_dim + act_dim + 4` values — the
+/// normalised observation, the action, the behaviour log-likelihood, the advantage, the return
+/// and the cost return (`Trainer::learn`'s table).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Minibatch<'a> {
+    pub(crate) rows: &'a [f32],
+    pub(crate) index: &'a [i64],
+}
+
+/// The loss's constants.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LossConsts {
+    pub(crate) clip: f32,
+    pub(crate) vf_coef: f32,
+    pub(crate) ent_coef: f32,
+}
+
+/// The loss terms of one minibatch (what the libtorch path reports).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Losses {
+    pub(crate) policy: f64,
+    pub(crate) value: f64,
+    /// The cost critic's squared error (0 without one).
+    pub(crate) cost: f64,
+}
+
+/// One trunk's kept activations (after the non-linearity), per layer `[n, width]`.
+#[derive(Debug, Default)]
+struct Trunk {
+    acts: Vec<Vec<f32>>,
+}
+
+/// Buffers reused from step to step (sized on first use).
+#[derive(Debug, Default)]
+pub(crate) struct Workspace {
+    obs: Vec<f32>,
+    pi: Trunk,
+    v: Trunk,
+    c: Trunk,
+    mean: Vec<f32>,
+    value: Vec<f32>,
+    cost: Vec<f32>,
+    log_ratio: Vec<f32>,
+    /// Transposed weights.
+    wt: Vec<f32>,
+    /// Backward scratch.
+    d_out: Vec<f32>,
+    d_h: Vec<f32>,
+    d_h2: Vec<f32>,
+    d_z: Vec<f32>,
+    scratch: Scratch,
+}
+
+/// The kernels' transposition buffers.
+#[derive(Debug, Default)]
+struct Scratch {
+    t1: Vec<f32>,
+    t2: Vec<f32>,
+}
+
+impl Workspace {
+    /// The loss of minibatch `mb` and its gradient, written to `grad` (the optimiser's layout,
+    /// `lay.total` values; overwritten). The minibatch's log-ratios are then in
+    /// [`Workspace::log_ratios`].
+    pub(crate) fn loss_and_grad(
+        &mut self,
+        p: &[f32],
+        lay: &Layout,
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> Losses {
+        #[cfg(target_arch = "x86_64")]
+        if fma_available() {
+            #[allow(unsafe_code)]
+            // SAFETY: the only precondition of a `#[target_feature(enable = "avx2,fma")]`
+            // function is that the CPU supports both, which was detected just above.
+            return unsafe { self.loss_and_grad_fma(p, lay, mb, k, grad) };
+        }
+        self.loss_and_grad_portable(p, lay, mb, k, grad)
+    }
+
+    /// The log-ratios (new − behaviour log-likelihood) of the last minibatch.
+    pub(crate) fn log_ratios(&self) -> &[f32] {
+        &self.log_ratio
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn loss_and_grad_fma(
+        &mut self,
+        p: &[f32],
+        lay: &Layout,
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> Losses {
+        self.loss_and_grad_portable(p, lay, mb, k, grad)
+    }
+
+    #[inline(always)]
+    fn loss_and_grad_portable(
+        &mut self,
+        p: &[f32],
+        lay: &Layout,
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> Losses {
+        let (od, ad) = (lay.obs_dim, lay.act_dim);
+        let width = od + ad + 4;
+        let n = mb.index.len();
+        grad[..lay.total].fill(0.0);
+        let obs = sized(&mut self.obs, n * od);
+        for (dst, &i) in obs.chunks_exact_mut(od.max(1)).zip(mb.index) {
+            let i = i as usize;
+            dst.copy_from_slice(&mb.rows[i * width..i * width + od]);
+        }
+        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
+
+        // Forward: the policy's mean, the value and the cost value.
+        let pi_top = trunk_forward(
+            &mut self.pi,
+            &lay.pi,
+            lay.activation,
+            p,
+            &self.obs,
+            n,
+            &mut self.wt,
+        );
+        head_forward(pi_top, &lay.mean, p, n, &mut self.wt, &mut self.mean);
+        let v_top = trunk_forward(
+            &mut self.v,
+            &lay.v,
+            lay.activation,
+            p,
+            &self.obs,
+            n,
+            &mut self.wt,
+        );
+        head_forward(v_top, &lay.v_out, p, n, &mut self.wt, &mut self.value);
+        match &lay.cost {
+            CostLayout::None => {}
+            CostLayout::Head(out) => head_forward(v_top, out, p, n, &mut self.wt, &mut self.cost),
+            CostLayout::Net(layers, out) => {
+                let c_top = trunk_forward(
+                    &mut self.c,
+                    layers,
+                    lay.activation,
+                    p,
+                    &self.obs,
+                    n,
+                    &mut self.wt,
+                );
+                head_forward(c_top, out, p, n, &mut self.wt, &mut self.cost);
+            }
+        }
+
+        // Loss terms and their gradients with respect to the mean, the log-std, the values.
+        let nf = n as f32;
+        let log_std = &p[lay.log_std.clone()];
+        let sd: Vec<f32> = log_std.iter().map(|l| exp_f32(*l)).collect();
+        let log_norm = (0.5 * (2.0 * std::f64::consts::PI).ln()) as f32;
+        let (mut pl, mut vl, mut cl) = (0f32, 0f32, 0f32);
+        let d_mean = sized(&mut self.d_out, n * ad);
+        let mut d_log_std = vec![0f32; ad];
+        let mut d_value = vec![0f32; n];
+        let mut d_cost = vec![0f32; n];
+        let log_ratios = sized(&mut self.log_ratio, n);
+        let has_cost = !matches!(lay.cost, CostLayout::None);
+        for i in 0..n {
+            let r = row(i);
+            let (a, tail) = (&r[od..od + ad], &r[od + ad..]);
+            let (logp, adv, ret, cret) = (tail[0], tail[1], tail[2], tail[3]);
+            let mut lp = 0f32;
+            for x in 0..ad {
+                let z = (a[x] - self.mean[i * ad + x]) / sd[x];
+                lp += z * z * -0.5 - log_std[x] - log_norm;
+            }
+            let log_ratio = lp - logp;
+            log_ratios[i] = log_ratio;
+            let ratio = exp_f32(log_ratio);
+            let s1 = ratio * adv;
+            let s2 = ratio.clamp(1.0 - k.clip, 1.0 + k.clip) * adv;
+            pl += s1.min(s2);
+            let dv = self.value[i] - ret;
+            vl += dv * dv;
+            d_value[i] = k.vf_coef * 2.0 * dv / nf;
+            if has_cost {
+                let dc = self.cost[i] - cret;
+                cl += dc * dc;
+                d_cost[i] = k.vf_coef * 2.0 * dc / nf;
+            }
+            // d(−mean of min)/d ratio: the unclipped branch when it is the smaller (ties
+            // included: there the clipped branch equals it and passes the gradient too).
+            let d_ratio = if s1 <= s2 { -adv / nf } else { 0.0 };
+            let d_lp = d_ratio * ratio;
+            for x in 0..ad {
+                let z = (a[x] - self.mean[i * ad + x]) / sd[x];
+                d_mean[i * ad + x] = d_lp * (z / sd[x]);
+                d_log_std[x] += d_lp * (z * z - 1.0);
+            }
+        }
+        for (g, d) in grad[lay.log_std.clone()].iter_mut().zip(&d_log_std) {
+            *g = *d - k.ent_coef;
+        }
+
+        // Backward: the policy, then the value net (with the cost head's share of its trunk),
+        // then a cost net of its own.
+        let (d_out, d_h, d_h2, d_z) = (
+            &mut self.d_out,
+            &mut self.d_h,
+            &mut self.d_h2,
+            &mut self.d_z,
+        );
+        let s = &mut self.scratch;
+        let top = self.pi.acts.last().map_or(&self.obs[..], Vec::as_slice);
+        head_backward(d_out, top, &lay.mean, p, n, grad, d_h, s);
+        trunk_backward(
+            &self.pi,
+            &lay.pi,
+            lay.activation,
+            p,
+            &self.obs,
+            n,
+            grad,
+            d_h,
+            d_z,
+            s,
+        );
+
+        let top = self.v.acts.last().map_or(&self.obs[..], Vec::as_slice);
+        head_backward(&d_value, top, &lay.v_out, p, n, grad, d_h, s);
+        if let CostLayout::Head(out) = &lay.cost {
+            head_backward(&d_cost, top, out, p, n, grad, d_h2, s);
+            for (a, b) in d_h.iter_mut().zip(d_h2.iter()) {
+                *a += b;
+            }
+        }
+        trunk_backward(
+            &self.v,
+            &lay.v,
+            lay.activation,
+            p,
+            &self.obs,
+            n,
+            grad,
+            d_h,
+            d_z,
+            s,
+        );
+        if let CostLayout::Net(layers, out) = &lay.cost {
+            let top = self.c.acts.last().map_or(&self.obs[..], Vec::as_slice);
+            head_backward(&d_cost, top, out, p, n, grad, d_h, s);
+            trunk_backward(
+                &self.c,
+                layers,
+                lay.activation,
+                p,
+                &self.obs,
+                n,
+                grad,
+                d_h,
+                d_z,
+                s,
+            );
+        }
+
+        Losses {
+            policy: f64::from(-pl / nf),
+            value: f64::from(vl / nf),
+            cost: f64::from(cl / nf),
+        }
+    }
+}
+
+#[inline(always)]
+fn activate(activation: Activation, y: &mut [f32]) {
+    match activation {
+        Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Activation::Tanh => y.iter_mut().for_each(|v| *v = crate::kernels::tanh_f32(*v)),
+        Activation::Identity => {}
+    }
+}
+
+/// The hidden layers of one trunk over `n` inputs; returns the last layer's activations (the
+/// input itself for a trunk without hidden layers).
+#[inline(always)]
+fn trunk_forward<'a>(
+    t: &'a mut Trunk,
+    layers: &[Dense],
+    activation: Activation,
+    p: &[f32],
+    input: &'a [f32],
+    n: usize,
+    wt: &mut Vec<f32>,
+) -> &'a [f32] {
+    t.acts.resize_with(layers.len(), Vec::new);
+    for (l, d) in layers.iter().enumerate() {
+        transpose(&p[d.w.clone()], d.out, d.inp, wt);
+        let (done, rest) = t.acts.split_at_mut(l);
+        let x: &[f32] = if l == 0 { input } else { &done[l - 1] };
+        let y = sized(&mut rest[0], n * d.out);
+        dense_forward(x, wt, &p[d.b.clone()], n, d, y);
+        activate(activation, y);
+    }
+    t.acts.last().map_or(input, Vec::as_slice)
+}
+
+/// An output layer (identity) over `n` rows of `x`.
+#[inline(always)]
+fn head_forward(x: &[f32], d: &Dense, p: &[f32], n: usize, wt: &mut Vec<f32>, out: &mut Vec<f32>) {
+    transpose(&p[d.w.clone()], d.out, d.inp, wt);
+    let y = sized(out, n * d.out);
+    dense_forward(x, wt, &p[d.b.clone()], n, d, y);
+}
+
+/// An output layer's backward pass: its weight and bias gradients from `dy` (`n × out`) and
+/// `d_x = dy · W` (`n × inp`, overwritten).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the kernel's operands, each a distinct buffer"
+)]
+#[inline(always)]
+fn head_backward(
+    dy: &[f32],
+    x: &[f32],
+    d: &Dense,
+    p: &[f32],
+    n: usize,
+    grad: &mut [f32],
+    d_x: &mut Vec<f32>,
+    s: &mut Scratch,
+) {
+    linear_backward(
+        dy,
+        x,
+        p,
+        (&d.w, &[&d.b]),
+        (n, d.out, d.inp),
+        grad,
+        Some(d_x),
+        (&mut s.t1, &mut s.t2),
+    );
+}
+
+/// Backward through a trunk's hidden layers from `d_h` (the gradient of its last layer's
+/// activations; consumed).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the kernel's operands, each a distinct buffer"
+)]
+#[inline(always)]
+fn trunk_backward(
+    t: &Trunk,
+    layers: &[Dense],
+    activation: Activation,
+    p: &[f32],
+    input: &[f32],
+    n: usize,
+    grad: &mut [f32],
+    d_h: &mut Vec<f32>,
+    d_z: &mut Vec<f32>,
+    s: &mut Scratch,
+) {
+    for (l, d) in layers.iter().enumerate().rev() {
+        let y = &t.acts[l];
+        let dz = sized(d_z, n * d.out);
+        match activation {
+            // libtorch's ReLU passes the gradient where the output is positive.
+            Activation::Relu => {
+                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
+                    *z = if *y > 0.0 { *dh } else { 0.0 };
+                }
+            }
+            Activation::Tanh => {
+                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
+                    *z = dh * (1.0 - y * y);
+                }
+            }
+            Activation::Identity => dz.copy_from_slice(&d_h[..n * d.out]),
+        }
+        let x: &[f32] = if l == 0 { input } else { &t.acts[l - 1] };
+        linear_backward(
+            d_z,
+            x,
+            p,
+            (&d.w, &[&d.b]),
+            (n, d.out, d.inp),
+            grad,
+            (l > 0).then_some(&mut *d_h),
+            (&mut s.t1, &mut s.t2),
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "test: a failed unwrap is a failed test")]
+    use super::*;
+    use crate::adam::Adam;
+    use crate::train::torch_loss;
+    use crate::{ActorCritic, ActorCriticConfig};
+    use rand::{Rng, SeedableRng};
+    use tch::{Device, Tensor};
+
+    /// A net of `cfg`'s shape, a table of `rows` samples whose log-likelihoods sit on both
+    /// sides of the clip, and the Rust path's and libtorch's loss terms and gradients.
+    fn check(activation: Activation, cost: Option<bool>, ent_coef: f32) {
+        let (od, ad) = (5usize, 2usize);
+        let cfg = ActorCriticConfig {
+            pi_hidden: vec![24, 20],
+            v_hidden: vec![24, 20],
+            activation,
+            cost_critic: cost.is_some(),
+            cost_head_on_value_trunk: cost.unwrap_or(true),
+            init_log_std: -0.3,
+            ..ActorCriticConfig::new(od, ad)
+        };
+        let ac = ActorCritic::new(cfg.clone(), Device::Cpu, 7).unwrap();
+        let vars: Vec<(String, Tensor)> = ac.var_store().variables().into_iter().collect();
+        let adam = Adam::new(vars, 3e-4).unwrap();
+        let shape = Shape {
+            obs_dim: od,
+            act_dim: ad,
+            pi_hidden: &cfg.pi_hidden,
+            v_hidden: &cfg.v_hidden,
+            activation,
+            cost_head: cost,
+        };
+        let lay = Layout::new(|n| adam.slot(n), adam.len(), &shape).unwrap();
+
+        // The samples: actions near the mean, behaviour log-likelihoods off by up to ±0.5 (so
+        // ratios fall inside and outside [0.8, 1.2]), advantages of both signs.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let b = 40usize;
+        let obs: Vec<f32> = (0..b * od).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let obs_t = Tensor::from_slice(&obs).view([b as i64, od as i64]);
+        let mean: Vec<f32> = Vec::try_from(ac.mean(&obs_t).unwrap().flatten(0, -1)).unwrap();
+        let mut rows = Vec::new();
+        let act: Vec<f32> = mean
+            .iter()
+            .map(|m| m + rng.random_range(-0.8..0.8))
+            .collect();
+        let act_t = Tensor::from_slice(&act).view([b as i64, ad as i64]);
+        let lp: Vec<f32> = Vec::try_from(ac.log_prob(&obs_t, &act_t).unwrap()).unwrap();
+        for i in 0..b {
+            rows.extend_from_slice(&obs[i * od..(i + 1) * od]);
+            rows.extend_from_slice(&act[i * ad..(i + 1) * ad]);
+            rows.extend([
+                lp[i] + rng.random_range(-0.5..0.5),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(0.0..2.0),
+            ]);
+        }
+        let index: Vec<i64> = vec![3, 17, 0, 39, 8, 8, 21, 30, 12, 5, 33, 26, 1, 14, 36, 19];
+        let k = LossConsts {
+            clip: 0.2,
+            vf_coef: 0.5,
+            ent_coef,
+        };
+
+        let mut ws = Workspace::default();
+        let mut grad = vec![0f32; lay.total];
+        let p = adam.params().unwrap().to_vec();
+        let mb = Minibatch {
+            rows: &rows,
+            index: &index,
+        };
+        let got = ws.loss_and_grad(&p, &lay, mb, k, &mut grad);
+
+        let width = (od + ad + 4) as i64;
+        let table = Tensor::from_slice(&rows).view([b as i64, width]);
+        let batch = table.index_select(0, &Tensor::from_slice(&index));
+        let want = torch_loss(&ac, &batch, (od as i64, ad as i64), k).unwrap();
+        let close = |a: f64, b: f64, what: &str| {
+            assert!(
+                (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                "{what}: rust {a}, libtorch {b}"
+            );
+        };
+        close(got.policy, want.policy.double_value(&[]), "policy loss");
+        close(got.value, want.value.double_value(&[]), "value loss");
+        close(
+            got.cost,
+            want.cost.as_ref().map_or(0.0, |c| c.double_value(&[])),
+            "cost loss",
+        );
+        let lr: Vec<f32> = Vec::try_from(&want.log_ratio).unwrap();
+        for (a, b) in ws.log_ratios().iter().zip(&lr) {
+            assert!((a - b).abs() < 1e-5, "log ratio {a} vs {b}");
+        }
+        let clipped = lr.iter().filter(|l| l.exp() > 1.2 || l.exp() < 0.8).count();
+        assert!(
+            clipped > 2 && clipped < index.len() - 2,
+            "{clipped} ratios outside the clip"
+        );
+
+        let names: Vec<(String, Tensor)> = {
+            let mut v: Vec<_> = ac.var_store().variables().into_iter().collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let tensors: Vec<Tensor> = names.iter().map(|(_, t)| t.shallow_clone()).collect();
+        let grads = Tensor::run_backward(&[&want.total], &tensors, false, false);
+        for ((name, _), g) in names.iter().zip(grads) {
+            let r = adam.slot(name).unwrap();
+            let ours = &grad[r.clone()];
+            let theirs: Vec<f32> = if g.defined() {
+                Vec::try_from(g.flatten(0, -1)).unwrap()
+            } else {
+                vec![0.0; r.len()]
+            };
+            let scale = theirs.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+            for (j, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+                assert!(
+                    (a - b).abs() <= 2e-4 * scale,
+                    "{name}[{j}]: rust {a}, libtorch {b} (largest {scale}; {activation:?}, cost {cost:?})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_rust_loss_and_gradient_equal_libtorchs_autograd() {
+        crate::torch_single_thread();
+        check(Activation::Relu, None, 0.0);
+        check(Activation::Relu, Some(true), 0.0);
+        check(Activation::Tanh, Some(false), 0.01);
+    }
+}
