@@ -397,6 +397,9 @@ mod tests {
 
     #[test]
     fn the_fused_step_follows_the_textbook_formulas() {
+        // libtorch's generator is process-wide: hold the lock seeded constructions take, so a
+        // network built by a test beside this one does not get draws of this one's stream.
+        let _guard = crate::actor_critic::init_lock();
         tch::manual_seed(5);
         let w0 = Tensor::randn([3001], (Kind::Float, tch::Device::Cpu));
         let var = w0.copy().set_requires_grad(true);

@@ -1535,6 +1535,10 @@ fn learner_with_decisions(rollout: usize) -> Result<AdversaryLearner, LearnError
 
 /// [`learner_with_decisions`] with the settings of `cfg`.
 fn learner_rolled_out(cfg: &TrainConfig, rollout: usize) -> Result<AdversaryLearner, LearnError> {
+    // One libtorch thread before the first operation, as training sets it: the rollout's
+    // forward passes then do not depend on whether a test beside this one (same process, as
+    // `cargo test` runs them) has set the count yet.
+    crate::torch_single_thread();
     let params = EnvParams::defaults(radar_envs::EnvKind::LaneKeeping);
     let n = 4;
     let mut venv = VecEnv::new(n, 3, |_| params.make(false));

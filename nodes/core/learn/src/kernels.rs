@@ -99,9 +99,10 @@ fn axpy_rows_fma(
     accumulate: bool,
 ) {
     let (g, w, out) = (&g[..r * m], &w[..m * k], &mut out[..r * k]);
-    let full_rows = r - r % FMA_ROWS;
     let full_cols = k - k % TILE_COLS;
-    if full_rows == 0 || full_cols == 0 || m == 0 {
+    // Packing a panel costs about what one row tile's products do: below a full tile the
+    // portable chains (four rows at a time, unpacked) are as fast.
+    if r < FMA_ROWS || full_cols == 0 || m == 0 {
         axpy_rows_portable(g, w, out, (r, m, k), accumulate);
         return;
     }
@@ -111,19 +112,11 @@ fn axpy_rows_fma(
             for (dst, wj) in panel.chunks_exact_mut(TILE_COLS).zip(w.chunks_exact(k)) {
                 dst.copy_from_slice(&wj[c0..c0 + TILE_COLS]);
             }
-            for i0 in (0..full_rows).step_by(FMA_ROWS) {
-                tile_6x16(
-                    &g[i0 * m..(i0 + FMA_ROWS) * m],
-                    panel,
-                    out,
-                    (i0, c0, m, k),
-                    accumulate,
-                );
-            }
+            panel_rows(g, panel, out, (r, c0, m, k), accumulate);
         }
     });
-    for i in 0..full_rows {
-        if full_cols < k {
+    if full_cols < k {
+        for i in 0..r {
             axpy_row(
                 &g[i * m..(i + 1) * m],
                 w,
@@ -134,23 +127,14 @@ fn axpy_rows_fma(
             );
         }
     }
-    if full_rows < r {
-        axpy_rows_portable(
-            &g[full_rows * m..],
-            w,
-            &mut out[full_rows * k..],
-            (r - full_rows, m, k),
-            accumulate,
-        );
-    }
 }
 
-/// Six rows (`g6`, `6 × m`) × sixteen columns from `c0` of `out`, from the packed panel
-/// (`m × 16`): twelve 8-lane accumulators, each lane one chain over `j` in order.
+/// `R` rows (`gr`, `R × m`) × sixteen columns from `c0` of `out`, from a packed panel
+/// (`m × 16`): `2R` 8-lane accumulators, each lane one chain over `j` in order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn tile_6x16(
-    g6: &[f32],
+fn tile<const R: usize>(
+    gr: &[f32],
     panel: &[f32],
     out: &mut [f32],
     (i0, c0, m, k): (usize, usize, usize, usize),
@@ -160,37 +144,149 @@ fn tile_6x16(
         __m256, _mm256_broadcast_ss, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_setzero_ps,
         _mm256_storeu_ps,
     };
-    assert!(g6.len() >= FMA_ROWS * m && panel.len() >= m * TILE_COLS);
-    assert!((i0 + FMA_ROWS - 1) * k + c0 + TILE_COLS <= out.len());
+    assert!(R >= 1 && gr.len() >= R * m && panel.len() >= m * TILE_COLS);
+    assert!((i0 + R - 1) * k + c0 + TILE_COLS <= out.len());
     #[allow(unsafe_code)]
     // SAFETY: every pointer below stays inside the slices, by the asserts above: the panel
-    // rows `j < m` (16 values each), the six rows of `g6` (`m` values each), and the six
+    // rows `j < m` (16 values each), the `R` rows of `gr` (`m` values each), and the `R`
     // 16-value runs of `out` from row `i0`, column `c0`. Unaligned loads and stores are used.
     unsafe {
-        let mut acc: [__m256; 2 * FMA_ROWS] = [_mm256_setzero_ps(); 2 * FMA_ROWS];
+        let mut acc: [[__m256; 2]; R] = [[_mm256_setzero_ps(); 2]; R];
         if accumulate {
-            for (ii, pair) in acc.chunks_exact_mut(2).enumerate() {
+            for (ii, pair) in acc.iter_mut().enumerate() {
                 let o = out.as_ptr().add((i0 + ii) * k + c0);
                 pair[0] = _mm256_loadu_ps(o);
                 pair[1] = _mm256_loadu_ps(o.add(8));
             }
         }
-        let gp = g6.as_ptr();
+        let gp = gr.as_ptr();
         let mut wp = panel.as_ptr();
         for j in 0..m {
             let w0 = _mm256_loadu_ps(wp);
             let w1 = _mm256_loadu_ps(wp.add(8));
-            for (ii, pair) in acc.chunks_exact_mut(2).enumerate() {
+            for (ii, pair) in acc.iter_mut().enumerate() {
                 let b = _mm256_broadcast_ss(&*gp.add(ii * m + j));
                 pair[0] = _mm256_fmadd_ps(b, w0, pair[0]);
                 pair[1] = _mm256_fmadd_ps(b, w1, pair[1]);
             }
             wp = wp.add(TILE_COLS);
         }
-        for (ii, pair) in acc.chunks_exact(2).enumerate() {
+        for (ii, pair) in acc.iter().enumerate() {
             let o = out.as_mut_ptr().add((i0 + ii) * k + c0);
             _mm256_storeu_ps(o, pair[0]);
             _mm256_storeu_ps(o.add(8), pair[1]);
+        }
+    }
+}
+
+/// Rows `from..r` of `out` at the sixteen columns of one packed panel, in tiles of six rows
+/// and then one tile of the rest.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn panel_rows(
+    g: &[f32],
+    panel: &[f32],
+    out: &mut [f32],
+    (r, c0, m, k): (usize, usize, usize, usize),
+    accumulate: bool,
+) {
+    let mut i0 = 0;
+    while i0 + FMA_ROWS <= r {
+        tile::<FMA_ROWS>(&g[i0 * m..], panel, out, (i0, c0, m, k), accumulate);
+        i0 += FMA_ROWS;
+    }
+    let gr = &g[i0 * m..];
+    let at = (i0, c0, m, k);
+    match r - i0 {
+        0 => {}
+        1 => tile::<1>(gr, panel, out, at, accumulate),
+        2 => tile::<2>(gr, panel, out, at, accumulate),
+        3 => tile::<3>(gr, panel, out, at, accumulate),
+        4 => tile::<4>(gr, panel, out, at, accumulate),
+        _ => tile::<5>(gr, panel, out, at, accumulate),
+    }
+}
+
+/// A matrix `w` (`m × k`) with its full sixteen-column panels copied out contiguous (panel
+/// `p` is `m × 16` values at `p · 16m`), for [`axpy_rows_packed`]: weights reused by many
+/// products (an LSTM's recurrent weights, once per time step) are packed once.
+#[derive(Debug, Default)]
+pub(crate) struct Packed {
+    data: Vec<f32>,
+    m: usize,
+    k: usize,
+}
+
+impl Packed {
+    /// Packs `w` (`m × k`) into `self`, reusing its buffer.
+    pub(crate) fn pack(&mut self, w: &[f32], m: usize, k: usize) {
+        let panels = k / TILE_COLS;
+        self.data.clear();
+        self.data.reserve(panels * m * TILE_COLS);
+        for p in 0..panels {
+            let c0 = p * TILE_COLS;
+            for wj in w[..m * k].chunks_exact(k) {
+                self.data.extend_from_slice(&wj[c0..c0 + TILE_COLS]);
+            }
+        }
+        self.m = m;
+        self.k = k;
+    }
+}
+
+/// [`axpy_rows`] with `w`'s panels packed beforehand (`packed` holds `w`, `m × k`): the same
+/// chains, so the same bits as `axpy_rows(g, w, ...)`.
+pub(crate) fn axpy_rows_packed(
+    g: &[f32],
+    w: &[f32],
+    packed: &Packed,
+    out: &mut [f32],
+    dims: (usize, usize, usize),
+    accumulate: bool,
+) {
+    assert!(
+        packed.m == dims.1 && packed.k == dims.2,
+        "packed weights of another shape"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if fma_available() {
+        #[allow(unsafe_code)]
+        // SAFETY: AVX2 and FMA were detected just above (the target-feature precondition).
+        unsafe {
+            axpy_rows_packed_fma(g, w, packed, out, dims, accumulate);
+        }
+        return;
+    }
+    axpy_rows_portable(g, w, out, dims, accumulate);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn axpy_rows_packed_fma(
+    g: &[f32],
+    w: &[f32],
+    packed: &Packed,
+    out: &mut [f32],
+    (r, m, k): (usize, usize, usize),
+    accumulate: bool,
+) {
+    let (g, w, out) = (&g[..r * m], &w[..m * k], &mut out[..r * k]);
+    let full_cols = k - k % TILE_COLS;
+    if m > 0 {
+        for (p, panel) in packed.data.chunks_exact(m * TILE_COLS).enumerate() {
+            panel_rows(g, panel, out, (r, p * TILE_COLS, m, k), accumulate);
+        }
+    }
+    if full_cols < k {
+        for i in 0..r {
+            axpy_row(
+                &g[i * m..(i + 1) * m],
+                w,
+                &mut out[i * k..(i + 1) * k],
+                k,
+                full_cols,
+                accumulate,
+            );
         }
     }
 }
@@ -451,6 +547,8 @@ mod tests {
             (64, 256, 256, false),
             (6, 3, 16, false),
             (20, 64, 33, true),
+            (4, 128, 512, true),
+            (3, 512, 128, false),
         ] {
             same_bits_and_right(r, m, k, accumulate);
         }
@@ -467,10 +565,15 @@ mod tests {
         let mut b = a.clone();
         axpy_rows_portable(&g, &w, &mut a, (r, m, k), accumulate);
         axpy_rows(&g, &w, &mut b, (r, m, k), accumulate);
+        let mut c = vec![0.25f32; r * k];
+        let mut packed = Packed::default();
+        packed.pack(&w, m, k);
+        axpy_rows_packed(&g, &w, &packed, &mut c, (r, m, k), accumulate);
         #[cfg(target_arch = "x86_64")]
         if fma_available() {
             let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&a), bits(&b), "{r}x{m}x{k}");
+            assert_eq!(bits(&a), bits(&c), "{r}x{m}x{k} packed");
             let e: Vec<f32> = (0..1000).map(|i| (i as f32 - 500.0) * 0.17).collect();
             #[target_feature(enable = "avx2,fma")]
             fn vexp(x: &[f32]) -> Vec<f32> {

@@ -19,8 +19,8 @@
 use std::ops::Range;
 
 use crate::kernels::{
-    Dense, axpy_rows, dense_forward, exp_f32, fma_available, linear_backward, sigmoid, sized,
-    tanh_f32, transpose,
+    Dense, Packed, axpy_rows, axpy_rows_packed, dense_forward, exp_f32, fma_available,
+    linear_backward, sigmoid, sized, tanh_f32, transpose,
 };
 
 /// Where each variable of the `lstm` adversary (separate critic) lies in the flat buffer.
@@ -159,6 +159,9 @@ pub(crate) struct Workspace {
     /// Transposed weights.
     wt: Vec<f32>,
     wt2: Vec<f32>,
+    /// The recurrent weights packed for the per-step products (forward: `W_hhᵀ`, backward:
+    /// `W_hh`).
+    rec: Packed,
     /// Backward scratch.
     d_top: Vec<f32>,
     d_gates: Vec<f32>,
@@ -266,6 +269,7 @@ impl Workspace {
                 .collect();
             transpose(&p[sl.w_ih.clone()], g4, sl.inp, &mut self.wt);
             transpose(&p[sl.w_hh.clone()], g4, h, &mut self.wt2);
+            self.rec.pack(&self.wt2, h, g4);
             let (below, here) = self.outs.split_at_mut(l);
             let x: &[f32] = if l == 0 { &mb.input } else { &below[l - 1] };
             let acts = sized(&mut self.acts[l], n * g4);
@@ -288,9 +292,10 @@ impl Workspace {
                     } else {
                         &done[rows.start - b * h..]
                     };
-                    axpy_rows(
+                    axpy_rows_packed(
                         prev_h,
                         &self.wt2,
+                        &self.rec,
                         &mut acts[t * b * g4..(t + 1) * b * g4],
                         (b, h, g4),
                         true,
@@ -476,6 +481,7 @@ impl Workspace {
             let d_rec_h = sized(&mut self.d_rec_h, b * h);
             let d_rec_c = sized(&mut self.d_rec_c, b * h);
             let w_hh = &p[sl.w_hh.clone()];
+            self.rec.pack(w_hh, g4, h);
             for t in (0..s).rev() {
                 for j in 0..b {
                     let i = t * b + j;
@@ -517,7 +523,7 @@ impl Workspace {
                 }
                 // d h_{t−1} = d gates_t · W_hh.
                 let rows = t * b * g4..(t + 1) * b * g4;
-                axpy_rows(&d_gates[rows], w_hh, d_rec_h, (b, g4, h), false);
+                axpy_rows_packed(&d_gates[rows], w_hh, &self.rec, d_rec_h, (b, g4, h), false);
             }
             // Weight gradients over every step at once: the input weights with both biases
             // (and d(layer below's output)), the recurrent weights from the previous outputs.
