@@ -35,6 +35,10 @@ pub enum ProfileName {
     Smoke,
     /// Reduced steps and seeds (about an hour on 2 cores).
     Quick,
+    /// Five seeds, every method and ablation, the protocol's evaluation (100 episodes, fresh
+    /// adversaries at 200 k steps, the L sweep on both benchmarks), budgets from the learning
+    /// curves instead of the paper's 2 M steps.
+    Standard,
     /// The full protocol: 2 M steps, 5 seeds, 100 episodes.
     Paper,
 }
@@ -45,6 +49,7 @@ impl ProfileName {
         match self {
             ProfileName::Smoke => "smoke",
             ProfileName::Quick => "quick",
+            ProfileName::Standard => "standard",
             ProfileName::Paper => "paper",
         }
     }
@@ -62,8 +67,11 @@ impl FromStr for ProfileName {
         match s {
             "smoke" => Ok(ProfileName::Smoke),
             "quick" => Ok(ProfileName::Quick),
+            "standard" => Ok(ProfileName::Standard),
             "paper" => Ok(ProfileName::Paper),
-            _ => Err(format!("unknown profile `{s}` (smoke, quick, paper)")),
+            _ => Err(format!(
+                "unknown profile `{s}` (smoke, quick, standard, paper)"
+            )),
         }
     }
 }
@@ -96,6 +104,10 @@ pub struct Profile {
     pub corr_lens: Vec<usize>,
     /// Benchmarks the correlation-length sweep runs on.
     pub corr_len_envs: Vec<String>,
+    /// Methods the correlation-length sweep runs for (empty: every method; plans written
+    /// before the field existed read as empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub corr_len_methods: Vec<String>,
     /// Threshold scales d× of the Pareto fronts and the d ablation (besides 1).
     pub d_scales: Vec<f64>,
     /// β schedules of the ablation (besides `adaptive`).
@@ -121,6 +133,7 @@ impl Profile {
                 eps_grid: vec![0.0, 0.05],
                 corr_lens: vec![1, 10],
                 corr_len_envs: vec!["lane_keeping".into()],
+                corr_len_methods: Vec::new(),
                 d_scales: vec![0.5, 2.0],
                 beta_schedules: vec!["fixed:0.1".into(), "none".into()],
             },
@@ -137,6 +150,27 @@ impl Profile {
                 eps_grid,
                 corr_lens: vec![1, 10, 20, 50],
                 corr_len_envs: vec!["lane_keeping".into()],
+                corr_len_methods: Vec::new(),
+                d_scales: vec![0.5, 2.0],
+                beta_schedules: vec!["fixed:0.1".into(), "none".into()],
+            },
+            ProfileName::Standard => Profile {
+                name,
+                seeds: vec![1, 2, 3, 4, 5],
+                steps_lane: STANDARD_STEPS_LANE,
+                steps_grid: STANDARD_STEPS_GRID,
+                rollout_len: None,
+                episodes: 100,
+                adversary_steps: 200_000,
+                sweep_attack: "pgd".into(),
+                eps_lane,
+                eps_grid,
+                corr_lens: vec![1, 10, 20, 50],
+                corr_len_envs: ENVS.iter().map(|s| (*s).to_owned()).collect(),
+                corr_len_methods: ["ppo", "rarl", "rsrl", "radar", "radar_step"]
+                    .iter()
+                    .map(|s| (*s).to_owned())
+                    .collect(),
                 d_scales: vec![0.5, 2.0],
                 beta_schedules: vec!["fixed:0.1".into(), "none".into()],
             },
@@ -153,6 +187,7 @@ impl Profile {
                 eps_grid,
                 corr_lens: vec![1, 10, 20, 50],
                 corr_len_envs: ENVS.iter().map(|s| (*s).to_owned()).collect(),
+                corr_len_methods: Vec::new(),
                 d_scales: vec![0.5, 2.0],
                 beta_schedules: vec!["fixed:0.1".into(), "none".into()],
             },
@@ -265,6 +300,12 @@ pub struct Plan {
     /// Every run, dependencies before dependants.
     pub runs: Vec<Run>,
 }
+
+/// Training steps of the standard profile on lane keeping, from the learning curves (README,
+/// "Reproducing the paper's evaluation").
+pub const STANDARD_STEPS_LANE: u64 = 400_000;
+/// … and on voltage control.
+pub const STANDARD_STEPS_GRID: u64 = 200_000;
 
 /// Correlation length of the main time-correlated evaluation (every policy; the paper's
 /// Figure 3 attack).
@@ -379,7 +420,9 @@ pub fn build(profile: &Profile) -> Plan {
                             evals.push((profile.sweep_attack.clone(), Some(e), l));
                         }
                     }
-                    if profile.corr_len_envs.iter().any(|c| c == env) {
+                    let swept = profile.corr_len_methods.is_empty()
+                        || profile.corr_len_methods.contains(&variant.method);
+                    if swept && profile.corr_len_envs.iter().any(|c| c == env) {
                         for &l in &profile.corr_lens {
                             evals.push(("lstm".into(), None, Some(l)));
                         }
@@ -602,6 +645,88 @@ mod tests {
     }
 
     #[test]
+    fn the_standard_plan_lists_every_cell_of_tables_4_to_6_and_the_figures() {
+        let plan = build(&Profile::builtin(ProfileName::Standard));
+        plan.validate().expect("valid");
+        let p = &plan.profile;
+        assert_eq!(
+            (p.seeds.len(), p.episodes, p.adversary_steps),
+            (5, 100, 200_000)
+        );
+        let swept = ["ppo", "rarl", "rsrl", "radar", "radar_step"];
+        let ablations = [
+            "radar@beta-fixed0.1",
+            "radar@beta-none",
+            "radar@d0.5",
+            "radar@d2.0",
+            "rsrl@d0.5",
+            "rsrl@d2.0",
+        ];
+        for env in ENVS {
+            for seed in 1..=5 {
+                for m in METHODS {
+                    plan.get(&format!("train/{env}/{m}/s{seed}"))
+                        .expect("trained");
+                    // Table 4: nominal, per-step and every time-correlated attack at L = 10.
+                    for tag in [
+                        "none",
+                        "pgd",
+                        "lstm-L10",
+                        "es-L10",
+                        "bias-L10",
+                        "ou-L10",
+                        "random-L10",
+                    ] {
+                        plan.get(&format!("eval/{env}/{m}/s{seed}/{tag}"))
+                            .expect("Table 4 cell");
+                    }
+                    // Figure 1: the ε sweep.
+                    for &e in p.eps(env).iter().filter(|e| **e > 0.0) {
+                        plan.get(&format!("eval/{env}/{m}/s{seed}/pgd-eps{}", fmt_num(e)))
+                            .expect("Figure 1 cell");
+                    }
+                    // The L sweep on both benchmarks for the five methods, no other.
+                    for l in [1, 20, 50] {
+                        let cell = plan.get(&format!("eval/{env}/{m}/s{seed}/lstm-L{l}"));
+                        assert_eq!(cell.is_ok(), swept.contains(&m), "{env} {m} L{l}");
+                    }
+                }
+                // Table 5 and Figure 2: the ablations and the d scales.
+                for v in ablations {
+                    plan.get(&format!("train/{env}/{v}/s{seed}"))
+                        .expect("ablation");
+                    for tag in ["none", "pgd", "lstm-L10"] {
+                        plan.get(&format!("eval/{env}/{v}/s{seed}/{tag}"))
+                            .expect("ablation cell");
+                    }
+                }
+            }
+        }
+        // The protocol's budgets in the command lines.
+        let lstm = plan
+            .get("eval/voltage_control/radar/s5/lstm-L50")
+            .expect("cell");
+        let all = lstm
+            .commands
+            .iter()
+            .map(|c| c.join(" "))
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert!(
+            all.contains("--steps 200000") && all.contains("--episodes 100"),
+            "{all}"
+        );
+        let train = plan.get("train/lane_keeping/ppo/s3").expect("train");
+        assert!(
+            train.commands[0]
+                .join(" ")
+                .contains(&format!("--steps {STANDARD_STEPS_LANE}")),
+            "{:?}",
+            train.commands
+        );
+    }
+
+    #[test]
     fn a_plan_with_a_dependency_after_its_dependant_is_refused() {
         let mut plan = build(&Profile::builtin(ProfileName::Smoke));
         plan.runs.swap(0, 1);
@@ -615,6 +740,7 @@ mod tests {
     #[test]
     fn profiles_parse_and_paper_is_the_full_protocol() {
         assert_eq!("quick".parse::<ProfileName>(), Ok(ProfileName::Quick));
+        assert_eq!("standard".parse::<ProfileName>(), Ok(ProfileName::Standard));
         assert!("full".parse::<ProfileName>().is_err());
         let p = Profile::builtin(ProfileName::Paper);
         assert_eq!(

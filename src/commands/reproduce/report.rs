@@ -507,7 +507,7 @@ fn preamble(
          voltage control draws evaluation days).\n- Attacks: none; per-step `pgd` at the \
          benchmark's default bound; a fresh `lstm` adversary trained from scratch against each \
          frozen policy for {} steps (paper: 200 k) with correlation length L = {MAIN_CORR_LEN} \
-         (and L ∈ {:?} on {:?}).\n- ε sweep (Figure 1) with `{}`: lane {:?}, grid {:?}.\n- \
+         (and L ∈ {:?} on {:?} for {}).\n- ε sweep (Figure 1) with `{}`: lane {:?}, grid {:?}.\n- \
          Ablations: β schedules {:?}, threshold d × {:?} (RADAR and RSRL).\n",
         p.steps_lane,
         p.steps_grid,
@@ -518,13 +518,27 @@ fn preamble(
         p.adversary_steps,
         p.corr_lens,
         p.corr_len_envs,
+        if p.corr_len_methods.is_empty() {
+            "every method".to_owned()
+        } else {
+            p.corr_len_methods.join(", ")
+        },
         p.sweep_attack,
         p.eps_lane,
         p.eps_grid,
         p.beta_schedules,
         p.d_scales
     );
-    if p.name != super::plan::ProfileName::Paper {
+    if p.name == super::plan::ProfileName::Standard {
+        let _ = writeln!(
+            md,
+            "The standard profile follows the paper's evaluation protocol (five seeds, 100 \
+             episodes, fresh adversaries at 200 k steps, the L sweep on both benchmarks) with \
+             training budgets below the paper's 2 M steps, chosen where PPO's and RADAR's \
+             learning curves level off on this benchmark implementation (Figure A.1 below shows \
+             them); the ε sweep uses the per-step `pgd` attack.\n"
+        );
+    } else if p.name != super::plan::ProfileName::Paper {
         let _ = writeln!(
             md,
             "This is a reduced profile: its budgets are far below the paper's, so policies are \
