@@ -177,21 +177,38 @@ fn bad_arguments_are_clear_errors() {
     assert_clean_failure(&o, 1, "has no plan");
 }
 
-/// The smoke profile end to end: every method on both benchmarks, every attack, the sweeps
-/// and ablations, and a report with every table and figure — and no failed run.
+/// The smoke profile end to end, run as two parts into one directory (`--part 1/2`, then
+/// `2/2`): every method on both benchmarks, every attack, the sweeps and ablations, and a
+/// report with every table and figure — and no failed run.
 #[test]
 fn smoke_profile_runs_end_to_end() {
     let dir = fresh("repro-smoke");
-    let o = radar(&[
-        "reproduce",
-        "--profile",
-        "smoke",
-        "--out",
-        dir.to_str().unwrap(),
-        "--jobs",
-        "2",
-        "--quiet",
-    ]);
+    let part = |k: &str| {
+        radar(&[
+            "reproduce",
+            "--profile",
+            "smoke",
+            "--out",
+            dir.to_str().unwrap(),
+            "--jobs",
+            "2",
+            "--quiet",
+            "--part",
+            k,
+        ])
+    };
+    let o = part("1/2");
+    assert!(o.status.success(), "stderr: {}", stderr(&o));
+    let said = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(said.contains("in part 1/2"), "{said}");
+    let train_ids = read(&dir.join("ids-train.txt"));
+    let done = |id: &str| dir.join("runs").join(id).join("log.txt").exists();
+    let first: Vec<&str> = train_ids.lines().filter(|id| done(id)).collect();
+    assert!(
+        !first.is_empty() && first.len() < train_ids.lines().count(),
+        "part 1 trained {first:?}"
+    );
+    let o = part("2/2");
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
     assert!(
         o.status.success(),
@@ -257,6 +274,10 @@ fn smoke_profile_runs_end_to_end() {
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        train_ids.lines().all(done),
+        "the two parts trained every policy"
+    );
     let log = read(&dir.join("runs").join(TRAIN).join("log.txt"));
     assert_eq!(
         log.matches("$ radar").count(),

@@ -17,7 +17,7 @@ use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
 
 use crate::output::write_atomic;
-use plan::{Profile, ProfileName, Stage};
+use plan::{Part, Profile, ProfileName, Stage};
 
 #[derive(Debug, Args)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -41,6 +41,13 @@ pub struct ReproduceArgs {
     /// Parallel runs.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Run only part K of N (e.g. `--part 2/3`): the plan's (benchmark, seed) groups dealt
+    /// out by estimated cost, each part self-contained. Every part writes into the same
+    /// --out, the report covers whatever has finished, and once every part has run it is the
+    /// whole profile's (parts may run one after another or on different machines sharing the
+    /// directory).
+    #[arg(long, value_name = "K/N", conflicts_with_all = ["plan", "slurm"])]
+    part: Option<Part>,
     /// Also write a Slurm job-array script for the plan to FILE (and do not run anything).
     #[arg(long, value_name = "FILE")]
     slurm: Option<PathBuf>,
@@ -130,16 +137,32 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::SUCCESS);
             }
             let flag = exec::interrupt_flag()?;
+            let todo = match a.part {
+                Some(part) => p.part(part),
+                None => p.clone(),
+            };
             if !a.quiet {
+                let share = todo.runs.iter().map(|r| r.cost).sum::<u64>() as f64 * 100.0
+                    / p.runs.iter().map(|r| r.cost).sum::<u64>().max(1) as f64;
+                let of_part = a
+                    .part
+                    .map(|k| {
+                        format!(
+                            ", part {k}: {} runs, {share:.0} % of the work",
+                            todo.runs.len()
+                        )
+                    })
+                    .unwrap_or_default();
                 eprintln!(
-                    "[reproduce] profile {}: {} runs ({trains} training) into {}, {} job(s)",
+                    "[reproduce] profile {}: {} runs ({trains} training){of_part} into {}, {} \
+                     job(s)",
                     a.profile,
                     p.runs.len(),
                     dir.display(),
                     a.jobs
                 );
             }
-            let counts = exec::run_plan(dir, &p, a.jobs, a.quiet, &flag)?;
+            let counts = exec::run_plan(dir, &todo, a.jobs, a.quiet, &flag)?;
             if flag.load(std::sync::atomic::Ordering::SeqCst) {
                 eprintln!(
                     "[reproduce] interrupted: rerun the same command to resume ({} of {} runs \
@@ -151,10 +174,13 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<ExitCode> {
             }
             let path = report::write(dir, &p)?;
             println!(
-                "wrote {} ({} runs done, {} failed)",
+                "wrote {} ({} runs done, {} failed{})",
                 path.display(),
                 counts.done,
-                counts.failed
+                counts.failed,
+                a.part
+                    .map(|k| format!(" in part {k}; the report covers every part finished so far"))
+                    .unwrap_or_default()
             );
             Ok(if counts.failed > 0 {
                 ExitCode::from(1)

@@ -4,7 +4,7 @@
 //! their dependencies. The plan is data (`plan.json`): the local scheduler, `run-one` and the
 //! Slurm script all execute the same entries.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::str::FromStr;
 
@@ -549,7 +549,71 @@ pub fn build(profile: &Profile) -> Plan {
     }
 }
 
+/// One of `n` parts of a plan (`--part k/n`, 1 ≤ k ≤ n).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Part {
+    pub k: usize,
+    pub n: usize,
+}
+
+impl FromStr for Part {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("`{s}`: expected K/N with 1 <= K <= N (e.g. 2/3)");
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (k, n): (usize, usize) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if k == 0 || k > n {
+            return Err(bad());
+        }
+        Ok(Part { k, n })
+    }
+}
+
+impl fmt::Display for Part {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.k, self.n)
+    }
+}
+
 impl Plan {
+    /// The runs of part `part`: the plan's (benchmark, training seed) groups — a training run
+    /// and every evaluation of its policy share one, so no run depends on another part — dealt
+    /// out by estimated cost, the costliest group first to the part with the least so far (the
+    /// lowest-numbered on ties). The same plan always gives the same parts, and the parts
+    /// together are the plan.
+    pub fn part(&self, part: Part) -> Plan {
+        let mut groups: BTreeMap<(String, u64), u64> = BTreeMap::new();
+        for r in &self.runs {
+            *groups.entry((r.env.clone(), r.seed)).or_default() += r.cost;
+        }
+        let mut order: Vec<((String, u64), u64)> = groups.into_iter().collect();
+        order.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+        let mut load = vec![0u64; part.n];
+        let mut owner: BTreeMap<(String, u64), usize> = BTreeMap::new();
+        for (key, cost) in order {
+            let (i, _) = load
+                .iter()
+                .enumerate()
+                .min_by_key(|(i, l)| (**l, *i))
+                .unwrap_or((0, &0));
+            load[i] += cost;
+            owner.insert(key, i);
+        }
+        Plan {
+            format: self.format.clone(),
+            profile: self.profile.clone(),
+            runs: self
+                .runs
+                .iter()
+                .filter(|r| owner.get(&(r.env.clone(), r.seed)) == Some(&(part.k - 1)))
+                .cloned()
+                .collect(),
+        }
+    }
+
     /// The run with id `id`.
     pub fn get(&self, id: &str) -> anyhow::Result<&Run> {
         self.runs
@@ -724,6 +788,36 @@ mod tests {
             "{:?}",
             train.commands
         );
+    }
+
+    #[test]
+    fn parts_split_a_plan_into_balanced_self_contained_pieces() {
+        let plan = build(&Profile::builtin(ProfileName::Standard));
+        let total: u64 = plan.runs.iter().map(|r| r.cost).sum();
+        let n = 3;
+        let mut seen = BTreeSet::new();
+        for k in 1..=n {
+            let part = plan.part(Part { k, n });
+            part.validate().expect("every dependency inside the part");
+            let cost: u64 = part.runs.iter().map(|r| r.cost).sum();
+            assert!(
+                cost * 10 <= total * 4,
+                "part {k}/{n} holds {cost} of {total}"
+            );
+            for r in &part.runs {
+                assert!(seen.insert(r.id.clone()), "{} in two parts", r.id);
+            }
+            assert_eq!(part.runs, plan.part(Part { k, n }).runs, "deterministic");
+        }
+        assert_eq!(
+            seen.len(),
+            plan.runs.len(),
+            "the parts together are the plan"
+        );
+        assert_eq!("2/3".parse::<Part>(), Ok(Part { k: 2, n: 3 }));
+        for bad in ["0/3", "4/3", "3", "a/b", "1/0"] {
+            assert!(bad.parse::<Part>().is_err(), "{bad}");
+        }
     }
 
     #[test]

@@ -669,7 +669,7 @@ struct PpoParams {
 pub(crate) struct AdversaryLearner {
     adv: Adversary,
     adam: Adam,
-    /// The Rust loss and gradient ([`crate::lstm_grad`]) for `lstm` with a separate critic
+    /// The Rust loss and gradient ([`crate::lstm_grad`]) for `lstm` and `mlp` with a separate critic
     /// (the default); `None`: libtorch's autograd.
     fast: Option<FastGrad>,
     ppo: PpoParams,
@@ -690,12 +690,13 @@ impl FastGrad {
     /// The Rust path for `adv` with optimiser `adam`, when it applies to the network.
     fn for_network(adv: &Adversary, adam: &Adam) -> Result<Option<Self>, LearnError> {
         let m = &adv.meta;
-        if m.kind != AdversaryKind::Lstm || !m.separate_critic() {
+        if !matches!(m.kind, AdversaryKind::Lstm | AdversaryKind::Mlp) || !m.separate_critic() {
             return Ok(None);
         }
         let layout = Layout::new(
             |name| adam.slot(name),
             adam.len(),
+            m.kind == AdversaryKind::Lstm,
             m.input_dim(),
             m.hidden,
             m.layers,
@@ -1623,13 +1624,15 @@ mod tests {
 
     #[test]
     fn the_rust_loss_and_gradient_equal_libtorchs_autograd() {
-        gradient_check(1.0);
-        gradient_check(1.25);
+        gradient_check(AdversaryKind::Lstm, 1.0);
+        gradient_check(AdversaryKind::Lstm, 1.25);
+        gradient_check(AdversaryKind::Mlp, 1.0);
     }
 
-    fn gradient_check(mean_scale: f64) {
+    fn gradient_check(kind: AdversaryKind, mean_scale: f64) {
         let mut cfg = TrainConfig::for_method(crate::config::Method::Radar);
         cfg.ent_coef = 0.01;
+        cfg.adversary.kind = kind;
         cfg.adversary.corr_len = 1;
         cfg.adversary.mean_scale = mean_scale;
         let learner = learner_rolled_out(&cfg, 45).unwrap();
@@ -1638,8 +1641,12 @@ mod tests {
             "the default adversary takes the Rust path"
         );
         let chunks = learner.chunks();
-        // Three full chunks and the short last ones: padding and masks are exercised.
-        assert!(chunks.iter().any(|c| c.2 < 16) && chunks.iter().any(|c| c.2 == 16));
+        // Three full chunks and the short last ones: padding and masks are exercised (the
+        // `mlp` adversary's chunks are single decisions).
+        assert!(
+            kind == AdversaryKind::Mlp
+                || (chunks.iter().any(|c| c.2 < 16) && chunks.iter().any(|c| c.2 == 16))
+        );
         let shape: Vec<Vec<f64>> = learner
             .st
             .completed

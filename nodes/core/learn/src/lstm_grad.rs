@@ -9,7 +9,9 @@
 //! the Gaussian head on the LSTM's top hidden state, the separate critic's masked squared
 //! error, the entropy bonus of the state-independent log-std — and its gradient with respect
 //! to every variable, in one forward pass that keeps the activations and one backward pass
-//! through time, on flat buffers laid out as the optimiser's.
+//! through time, on flat buffers laid out as the optimiser's. The per-step `mlp` adversary
+//! (RSRL's: 640 gradient steps per update, one decision per step) takes the same loss with its
+//! tanh layers in place of the LSTM.
 //!
 //! Arithmetic: the products are [`crate::kernels`]' fused multiply-add chains in a fixed order,
 //! so the vectorised and portable paths give the same bits and a run is repeatable to the bit.
@@ -23,14 +25,17 @@ use crate::kernels::{
     linear_backward, sigmoid, sized, tanh_f32, transpose,
 };
 
-/// Where each variable of the `lstm` adversary (separate critic) lies in the flat buffer.
+/// Where each variable of the learned adversary (separate critic) lies in the flat buffer.
 #[derive(Debug, Clone)]
 pub(crate) struct Layout {
     pub(crate) hidden: usize,
     pub(crate) xi: usize,
     /// The mean head's range in units of ε (mean = scale · tanh).
     pub(crate) mean_scale: f32,
+    /// The `lstm` adversary's layers (empty for the `mlp` one).
     pub(crate) lstm: Vec<LstmSlots>,
+    /// The `mlp` adversary's tanh layers (empty for the `lstm` one).
+    pub(crate) tower: Vec<Dense>,
     pub(crate) mean: Dense,
     pub(crate) log_std: Range<usize>,
     /// The critic's tanh layers, then its linear output.
@@ -50,11 +55,16 @@ pub(crate) struct LstmSlots {
 
 impl Layout {
     /// The layout from the optimiser's slots (`slot(name)` gives a variable's range), for an
-    /// adversary of `layers` × `hidden` LSTM cells on `input` values with a `xi`-dimensional
-    /// output. Every variable must exist with its size.
+    /// adversary of `layers` × `hidden` LSTM cells (`recurrent`) or tanh units on `input`
+    /// values with a `xi`-dimensional output. Every variable must exist with its size.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the network's sizes, each a distinct number"
+    )]
     pub(crate) fn new(
         slot: impl Fn(&str) -> Option<Range<usize>>,
         total: usize,
+        recurrent: bool,
         input: usize,
         hidden: usize,
         layers: usize,
@@ -78,17 +88,22 @@ impl Layout {
         };
         let g = 4 * hidden;
         let mut lstm = Vec::with_capacity(layers);
+        let mut tower = Vec::with_capacity(layers);
         let mut critic = Vec::with_capacity(layers);
         for l in 0..layers {
             let inp = if l == 0 { input } else { hidden };
-            let p = format!("adv.lstm.{l}");
-            lstm.push(LstmSlots {
-                inp,
-                w_ih: get(&format!("{p}.w_ih"), g * inp)?,
-                w_hh: get(&format!("{p}.w_hh"), g * hidden)?,
-                b_ih: get(&format!("{p}.b_ih"), g)?,
-                b_hh: get(&format!("{p}.b_hh"), g)?,
-            });
+            if recurrent {
+                let p = format!("adv.lstm.{l}");
+                lstm.push(LstmSlots {
+                    inp,
+                    w_ih: get(&format!("{p}.w_ih"), g * inp)?,
+                    w_hh: get(&format!("{p}.w_hh"), g * hidden)?,
+                    b_ih: get(&format!("{p}.b_ih"), g)?,
+                    b_hh: get(&format!("{p}.b_hh"), g)?,
+                });
+            } else {
+                tower.push(dense(&format!("adv.pi.{}", 2 * l), inp, hidden)?);
+            }
             critic.push(dense(&format!("adv.v.{}", 2 * l), inp, hidden)?);
         }
         Ok(Layout {
@@ -96,6 +111,7 @@ impl Layout {
             xi,
             mean_scale,
             lstm,
+            tower,
             mean: dense("adv.pi.mean", hidden, xi)?,
             log_std: get("adv.pi.log_std", xi)?,
             critic,
@@ -254,6 +270,20 @@ impl Workspace {
     fn policy_forward(&mut self, p: &[f32], lay: &Layout, mb: &Minibatch) {
         let (s, b, h) = (mb.s, mb.b, lay.hidden);
         let n = s * b;
+        if !lay.tower.is_empty() {
+            // The `mlp` adversary: a tanh layer per sample, no memory.
+            self.outs.resize_with(lay.tower.len(), Vec::new);
+            for (l, d) in lay.tower.iter().enumerate() {
+                transpose(&p[d.w.clone()], d.out, d.inp, &mut self.wt);
+                let (done, rest) = self.outs.split_at_mut(l);
+                let x: &[f32] = if l == 0 { &mb.input } else { &done[l - 1] };
+                let y = sized(&mut rest[0], n * d.out);
+                dense_forward(x, &self.wt, &p[d.b.clone()], n, d, y);
+                y.iter_mut().for_each(|v| *v = tanh_f32(*v));
+            }
+            self.mean_head(p, lay, mb, n);
+            return;
+        }
         let nl = lay.lstm.len();
         self.acts.resize_with(nl, Vec::new);
         self.cells.resize_with(nl, Vec::new);
@@ -331,13 +361,18 @@ impl Workspace {
                 }
             }
         }
+        self.mean_head(p, lay, mb, n);
+    }
+
+    /// The mean head on the top layer's outputs: `self.mean` is `[n, xi]`, tanh in units of
+    /// ε (the backward pass needs the tanh; the scale is applied where the mean is used).
+    #[inline(always)]
+    fn mean_head(&mut self, p: &[f32], lay: &Layout, mb: &Minibatch, n: usize) {
         let d = &lay.mean;
         transpose(&p[d.w.clone()], d.out, d.inp, &mut self.wt);
         let top: &[f32] = self.outs.last().map_or(&mb.input, Vec::as_slice);
         let mean = sized(&mut self.mean, n * d.out);
         dense_forward(top, &self.wt, &p[d.b.clone()], n, d, mean);
-        // `self.mean` keeps tanh (the backward pass needs it); the scale is applied where the
-        // mean is used.
         mean.iter_mut().for_each(|v| *v = tanh_f32(*v));
     }
 
@@ -469,6 +504,29 @@ impl Workspace {
     fn lstm_backward(&mut self, p: &[f32], lay: &Layout, mb: &Minibatch, grad: &mut [f32]) {
         let (s, b, h) = (mb.s, mb.b, lay.hidden);
         let (n, g4) = (s * b, 4 * h);
+        if !lay.tower.is_empty() {
+            // The `mlp` adversary's tanh layers, top first, from `self.d_top`.
+            std::mem::swap(&mut self.d_a, &mut self.d_top);
+            for (l, d) in lay.tower.iter().enumerate().rev() {
+                let a = &self.outs[l];
+                let d_z = sized(&mut self.d_z, n * d.out);
+                for ((z, da), y) in d_z.iter_mut().zip(&self.d_a).zip(a) {
+                    *z = da * (1.0 - y * y);
+                }
+                let x: &[f32] = if l == 0 { &mb.input } else { &self.outs[l - 1] };
+                linear_backward(
+                    &self.d_z,
+                    x,
+                    p,
+                    (&d.w, &[&d.b]),
+                    (n, d.out, d.inp),
+                    grad,
+                    (l > 0).then_some(&mut self.d_a),
+                    (&mut self.d_z_t, &mut self.wt),
+                );
+            }
+            return;
+        }
         // `d_below` carries d(output of layer l) into layer l's pass.
         std::mem::swap(&mut self.d_below, &mut self.d_top);
         for (l, sl) in lay.lstm.iter().enumerate().rev() {
