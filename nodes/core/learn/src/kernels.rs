@@ -11,6 +11,8 @@
 
 use std::ops::Range;
 
+use radar_policy_runtime::Activation;
+
 /// A linear layer `y = W x + b`, `W` of `out × inp` (row-major, as libtorch stores it).
 #[derive(Debug, Clone)]
 pub(crate) struct Dense {
@@ -115,14 +117,29 @@ fn axpy_rows_fma(
             panel_rows(g, panel, out, (r, c0, m, k), accumulate);
         }
     });
-    if full_cols < k {
+    rest_columns(g, w, out, (r, m, k), full_cols, accumulate);
+}
+
+/// Columns `from..k` of every row of `out`, one row at a time (the columns past the last full
+/// sixteen-column panel).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn rest_columns(
+    g: &[f32],
+    w: &[f32],
+    out: &mut [f32],
+    (r, m, k): (usize, usize, usize),
+    from: usize,
+    accumulate: bool,
+) {
+    if from < k {
         for i in 0..r {
             axpy_row(
                 &g[i * m..(i + 1) * m],
                 w,
                 &mut out[i * k..(i + 1) * k],
                 k,
-                full_cols,
+                from,
                 accumulate,
             );
         }
@@ -277,18 +294,7 @@ fn axpy_rows_packed_fma(
             panel_rows(g, panel, out, (r, p * TILE_COLS, m, k), accumulate);
         }
     }
-    if full_cols < k {
-        for i in 0..r {
-            axpy_row(
-                &g[i * m..(i + 1) * m],
-                w,
-                &mut out[i * k..(i + 1) * k],
-                k,
-                full_cols,
-                accumulate,
-            );
-        }
-    }
+    rest_columns(g, w, out, (r, m, k), full_cols, accumulate);
 }
 
 #[inline(always)]
@@ -514,6 +520,104 @@ pub(crate) fn fma_available() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+/// The loss constants of both gradient paths.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LossConsts {
+    pub(crate) clip: f32,
+    pub(crate) vf_coef: f32,
+    pub(crate) ent_coef: f32,
+}
+
+/// The kernels' transposition buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    pub(crate) t1: Vec<f32>,
+    pub(crate) t2: Vec<f32>,
+}
+
+#[inline(always)]
+pub(crate) fn activate(activation: Activation, y: &mut [f32]) {
+    match activation {
+        Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Activation::Tanh => y.iter_mut().for_each(|v| *v = tanh_f32(*v)),
+        Activation::Identity => {}
+    }
+}
+
+/// The hidden layers of one tower (an MLP trunk) over `n` inputs, each layer's activations kept
+/// in `acts`; returns the last layer's (the input itself for a tower without hidden layers).
+#[inline(always)]
+pub(crate) fn tower_forward<'a>(
+    acts: &'a mut Vec<Vec<f32>>,
+    layers: &[Dense],
+    activation: Activation,
+    p: &[f32],
+    input: &'a [f32],
+    n: usize,
+    wt: &mut Vec<f32>,
+) -> &'a [f32] {
+    acts.resize_with(layers.len(), Vec::new);
+    for (l, d) in layers.iter().enumerate() {
+        transpose(&p[d.w.clone()], d.out, d.inp, wt);
+        let (done, rest) = acts.split_at_mut(l);
+        let x: &[f32] = if l == 0 { input } else { &done[l - 1] };
+        let y = sized(&mut rest[0], n * d.out);
+        dense_forward(x, wt, &p[d.b.clone()], n, d, y);
+        activate(activation, y);
+    }
+    acts.last().map_or(input, Vec::as_slice)
+}
+
+/// Backward through a tower's hidden layers from `d_h` (the gradient of its last layer's
+/// activations; consumed), with the activations `acts` of [`tower_forward`].
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the kernel's operands, each a distinct buffer"
+)]
+#[inline(always)]
+pub(crate) fn tower_backward(
+    acts: &[Vec<f32>],
+    layers: &[Dense],
+    activation: Activation,
+    p: &[f32],
+    input: &[f32],
+    n: usize,
+    grad: &mut [f32],
+    d_h: &mut Vec<f32>,
+    d_z: &mut Vec<f32>,
+    s: &mut Scratch,
+) {
+    for (l, d) in layers.iter().enumerate().rev() {
+        let y = &acts[l];
+        let dz = sized(d_z, n * d.out);
+        match activation {
+            // libtorch's ReLU passes the gradient where the output is positive.
+            Activation::Relu => {
+                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
+                    *z = if *y > 0.0 { *dh } else { 0.0 };
+                }
+            }
+            Activation::Tanh => {
+                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
+                    *z = dh * (1.0 - y * y);
+                }
+            }
+            Activation::Identity => dz.copy_from_slice(&d_h[..n * d.out]),
+        }
+        let x: &[f32] = if l == 0 { input } else { &acts[l - 1] };
+        linear_backward(
+            d_z,
+            x,
+            p,
+            (&d.w, &[&d.b]),
+            (n, d.out, d.inp),
+            grad,
+            (l > 0).then_some(&mut *d_h),
+            (&mut s.t1, &mut s.t2),
+        );
     }
 }
 

@@ -20,9 +20,11 @@
 
 use std::ops::Range;
 
+use radar_policy_runtime::Activation;
+
 use crate::kernels::{
-    Dense, Packed, axpy_rows, axpy_rows_packed, dense_forward, exp_f32, fma_available,
-    linear_backward, sigmoid, sized, tanh_f32, transpose,
+    Dense, Packed, Scratch, axpy_rows, axpy_rows_packed, dense_forward, exp_f32, fma_available,
+    linear_backward, sigmoid, sized, tanh_f32, tower_backward, tower_forward, transpose,
 };
 
 /// Where each variable of the learned adversary (separate critic) lies in the flat buffer.
@@ -142,13 +144,7 @@ pub(crate) struct Minibatch {
     pub(crate) c0: Vec<f32>,
 }
 
-/// The loss's constants.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct LossConsts {
-    pub(crate) clip: f32,
-    pub(crate) vf_coef: f32,
-    pub(crate) ent_coef: f32,
-}
+pub(crate) use crate::kernels::LossConsts;
 
 /// The loss terms of one minibatch (what the libtorch path reports).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -175,6 +171,8 @@ pub(crate) struct Workspace {
     /// Transposed weights.
     wt: Vec<f32>,
     wt2: Vec<f32>,
+    /// Transposition buffers of the towers' backward passes.
+    scratch: Scratch,
     /// The recurrent weights packed for the per-step products (forward: `W_hhᵀ`, backward:
     /// `W_hh`).
     rec: Packed,
@@ -249,15 +247,15 @@ impl Workspace {
 
     #[inline(always)]
     fn critic_forward(&mut self, p: &[f32], lay: &Layout, input: &[f32], n: usize) {
-        self.crit.resize_with(lay.critic.len(), Vec::new);
-        for (l, d) in lay.critic.iter().enumerate() {
-            transpose(&p[d.w.clone()], d.out, d.inp, &mut self.wt);
-            let (done, rest) = self.crit.split_at_mut(l);
-            let x: &[f32] = if l == 0 { input } else { &done[l - 1] };
-            let y = sized(&mut rest[0], n * d.out);
-            dense_forward(x, &self.wt, &p[d.b.clone()], n, d, y);
-            y.iter_mut().for_each(|v| *v = tanh_f32(*v));
-        }
+        tower_forward(
+            &mut self.crit,
+            &lay.critic,
+            Activation::Tanh,
+            p,
+            input,
+            n,
+            &mut self.wt,
+        );
         let d = &lay.v_out;
         let top: &[f32] = self.crit.last().map_or(input, Vec::as_slice);
         let v = sized(&mut self.value, n);
@@ -272,15 +270,15 @@ impl Workspace {
         let n = s * b;
         if !lay.tower.is_empty() {
             // The `mlp` adversary: a tanh layer per sample, no memory.
-            self.outs.resize_with(lay.tower.len(), Vec::new);
-            for (l, d) in lay.tower.iter().enumerate() {
-                transpose(&p[d.w.clone()], d.out, d.inp, &mut self.wt);
-                let (done, rest) = self.outs.split_at_mut(l);
-                let x: &[f32] = if l == 0 { &mb.input } else { &done[l - 1] };
-                let y = sized(&mut rest[0], n * d.out);
-                dense_forward(x, &self.wt, &p[d.b.clone()], n, d, y);
-                y.iter_mut().for_each(|v| *v = tanh_f32(*v));
-            }
+            tower_forward(
+                &mut self.outs,
+                &lay.tower,
+                Activation::Tanh,
+                p,
+                &mb.input,
+                n,
+                &mut self.wt,
+            );
             self.mean_head(p, lay, mb, n);
             return;
         }
@@ -478,25 +476,18 @@ impl Workspace {
             Some(&mut self.d_a),
             (&mut self.d_z_t, &mut self.wt),
         );
-        for (l, d) in lay.critic.iter().enumerate().rev() {
-            // Through tanh: dz = da · (1 − a²).
-            let a = &self.crit[l];
-            let d_z = sized(&mut self.d_z, n * d.out);
-            for ((z, da), y) in d_z.iter_mut().zip(&self.d_a).zip(a) {
-                *z = da * (1.0 - y * y);
-            }
-            let x: &[f32] = if l == 0 { input } else { &self.crit[l - 1] };
-            linear_backward(
-                &self.d_z,
-                x,
-                p,
-                (&d.w, &[&d.b]),
-                (n, d.out, d.inp),
-                grad,
-                (l > 0).then_some(&mut self.d_a),
-                (&mut self.d_z_t, &mut self.wt),
-            );
-        }
+        tower_backward(
+            &self.crit,
+            &lay.critic,
+            Activation::Tanh,
+            p,
+            input,
+            n,
+            grad,
+            &mut self.d_a,
+            &mut self.d_z,
+            &mut self.scratch,
+        );
     }
 
     /// Backpropagation through time, top layer first, from `self.d_top`.
@@ -506,25 +497,18 @@ impl Workspace {
         let (n, g4) = (s * b, 4 * h);
         if !lay.tower.is_empty() {
             // The `mlp` adversary's tanh layers, top first, from `self.d_top`.
-            std::mem::swap(&mut self.d_a, &mut self.d_top);
-            for (l, d) in lay.tower.iter().enumerate().rev() {
-                let a = &self.outs[l];
-                let d_z = sized(&mut self.d_z, n * d.out);
-                for ((z, da), y) in d_z.iter_mut().zip(&self.d_a).zip(a) {
-                    *z = da * (1.0 - y * y);
-                }
-                let x: &[f32] = if l == 0 { &mb.input } else { &self.outs[l - 1] };
-                linear_backward(
-                    &self.d_z,
-                    x,
-                    p,
-                    (&d.w, &[&d.b]),
-                    (n, d.out, d.inp),
-                    grad,
-                    (l > 0).then_some(&mut self.d_a),
-                    (&mut self.d_z_t, &mut self.wt),
-                );
-            }
+            tower_backward(
+                &self.outs,
+                &lay.tower,
+                Activation::Tanh,
+                p,
+                &mb.input,
+                n,
+                grad,
+                &mut self.d_top,
+                &mut self.d_z,
+                &mut self.scratch,
+            );
             return;
         }
         // `d_below` carries d(output of layer l) into layer l's pass.

@@ -21,7 +21,8 @@ use std::ops::Range;
 use radar_policy_runtime::Activation;
 
 use crate::kernels::{
-    Dense, dense_forward, exp_f32, fma_available, linear_backward, sized, transpose,
+    Dense, Scratch, dense_forward, exp_f32, fma_available, linear_backward, sized, tower_backward,
+    tower_forward, transpose,
 };
 
 /// The cost critic's variables.
@@ -128,13 +129,7 @@ pub(crate) struct Minibatch<'a> {
     pub(crate) index: &'a [i64],
 }
 
-/// The loss's constants.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct LossConsts {
-    pub(crate) clip: f32,
-    pub(crate) vf_coef: f32,
-    pub(crate) ent_coef: f32,
-}
+pub(crate) use crate::kernels::LossConsts;
 
 /// The loss terms of one minibatch (what the libtorch path reports).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -145,19 +140,14 @@ pub(crate) struct Losses {
     pub(crate) cost: f64,
 }
 
-/// One trunk's kept activations (after the non-linearity), per layer `[n, width]`.
-#[derive(Debug, Default)]
-struct Trunk {
-    acts: Vec<Vec<f32>>,
-}
-
 /// Buffers reused from step to step (sized on first use).
 #[derive(Debug, Default)]
 pub(crate) struct Workspace {
     obs: Vec<f32>,
-    pi: Trunk,
-    v: Trunk,
-    c: Trunk,
+    /// Each trunk's kept activations (after the non-linearity), per layer `[n, width]`.
+    pi: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+    c: Vec<Vec<f32>>,
     mean: Vec<f32>,
     value: Vec<f32>,
     cost: Vec<f32>,
@@ -170,13 +160,6 @@ pub(crate) struct Workspace {
     d_h2: Vec<f32>,
     d_z: Vec<f32>,
     scratch: Scratch,
-}
-
-/// The kernels' transposition buffers.
-#[derive(Debug, Default)]
-struct Scratch {
-    t1: Vec<f32>,
-    t2: Vec<f32>,
 }
 
 impl Workspace {
@@ -240,7 +223,7 @@ impl Workspace {
         let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
 
         // Forward: the policy's mean, the value and the cost value.
-        let pi_top = trunk_forward(
+        let pi_top = tower_forward(
             &mut self.pi,
             &lay.pi,
             lay.activation,
@@ -250,7 +233,7 @@ impl Workspace {
             &mut self.wt,
         );
         head_forward(pi_top, &lay.mean, p, n, &mut self.wt, &mut self.mean);
-        let v_top = trunk_forward(
+        let v_top = tower_forward(
             &mut self.v,
             &lay.v,
             lay.activation,
@@ -264,7 +247,7 @@ impl Workspace {
             CostLayout::None => {}
             CostLayout::Head(out) => head_forward(v_top, out, p, n, &mut self.wt, &mut self.cost),
             CostLayout::Net(layers, out) => {
-                let c_top = trunk_forward(
+                let c_top = tower_forward(
                     &mut self.c,
                     layers,
                     lay.activation,
@@ -335,9 +318,9 @@ impl Workspace {
             &mut self.d_z,
         );
         let s = &mut self.scratch;
-        let top = self.pi.acts.last().map_or(&self.obs[..], Vec::as_slice);
+        let top = self.pi.last().map_or(&self.obs[..], Vec::as_slice);
         head_backward(d_out, top, &lay.mean, p, n, grad, d_h, s);
-        trunk_backward(
+        tower_backward(
             &self.pi,
             &lay.pi,
             lay.activation,
@@ -350,7 +333,7 @@ impl Workspace {
             s,
         );
 
-        let top = self.v.acts.last().map_or(&self.obs[..], Vec::as_slice);
+        let top = self.v.last().map_or(&self.obs[..], Vec::as_slice);
         head_backward(&d_value, top, &lay.v_out, p, n, grad, d_h, s);
         if let CostLayout::Head(out) = &lay.cost {
             head_backward(&d_cost, top, out, p, n, grad, d_h2, s);
@@ -358,7 +341,7 @@ impl Workspace {
                 *a += b;
             }
         }
-        trunk_backward(
+        tower_backward(
             &self.v,
             &lay.v,
             lay.activation,
@@ -371,9 +354,9 @@ impl Workspace {
             s,
         );
         if let CostLayout::Net(layers, out) = &lay.cost {
-            let top = self.c.acts.last().map_or(&self.obs[..], Vec::as_slice);
+            let top = self.c.last().map_or(&self.obs[..], Vec::as_slice);
             head_backward(&d_cost, top, out, p, n, grad, d_h, s);
-            trunk_backward(
+            tower_backward(
                 &self.c,
                 layers,
                 lay.activation,
@@ -393,39 +376,6 @@ impl Workspace {
             cost: f64::from(cl / nf),
         }
     }
-}
-
-#[inline(always)]
-fn activate(activation: Activation, y: &mut [f32]) {
-    match activation {
-        Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
-        Activation::Tanh => y.iter_mut().for_each(|v| *v = crate::kernels::tanh_f32(*v)),
-        Activation::Identity => {}
-    }
-}
-
-/// The hidden layers of one trunk over `n` inputs; returns the last layer's activations (the
-/// input itself for a trunk without hidden layers).
-#[inline(always)]
-fn trunk_forward<'a>(
-    t: &'a mut Trunk,
-    layers: &[Dense],
-    activation: Activation,
-    p: &[f32],
-    input: &'a [f32],
-    n: usize,
-    wt: &mut Vec<f32>,
-) -> &'a [f32] {
-    t.acts.resize_with(layers.len(), Vec::new);
-    for (l, d) in layers.iter().enumerate() {
-        transpose(&p[d.w.clone()], d.out, d.inp, wt);
-        let (done, rest) = t.acts.split_at_mut(l);
-        let x: &[f32] = if l == 0 { input } else { &done[l - 1] };
-        let y = sized(&mut rest[0], n * d.out);
-        dense_forward(x, wt, &p[d.b.clone()], n, d, y);
-        activate(activation, y);
-    }
-    t.acts.last().map_or(input, Vec::as_slice)
 }
 
 /// An output layer (identity) over `n` rows of `x`.
@@ -463,56 +413,6 @@ fn head_backward(
         Some(d_x),
         (&mut s.t1, &mut s.t2),
     );
-}
-
-/// Backward through a trunk's hidden layers from `d_h` (the gradient of its last layer's
-/// activations; consumed).
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the kernel's operands, each a distinct buffer"
-)]
-#[inline(always)]
-fn trunk_backward(
-    t: &Trunk,
-    layers: &[Dense],
-    activation: Activation,
-    p: &[f32],
-    input: &[f32],
-    n: usize,
-    grad: &mut [f32],
-    d_h: &mut Vec<f32>,
-    d_z: &mut Vec<f32>,
-    s: &mut Scratch,
-) {
-    for (l, d) in layers.iter().enumerate().rev() {
-        let y = &t.acts[l];
-        let dz = sized(d_z, n * d.out);
-        match activation {
-            // libtorch's ReLU passes the gradient where the output is positive.
-            Activation::Relu => {
-                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
-                    *z = if *y > 0.0 { *dh } else { 0.0 };
-                }
-            }
-            Activation::Tanh => {
-                for ((z, dh), y) in dz.iter_mut().zip(d_h.iter()).zip(y) {
-                    *z = dh * (1.0 - y * y);
-                }
-            }
-            Activation::Identity => dz.copy_from_slice(&d_h[..n * d.out]),
-        }
-        let x: &[f32] = if l == 0 { input } else { &t.acts[l - 1] };
-        linear_backward(
-            d_z,
-            x,
-            p,
-            (&d.w, &[&d.b]),
-            (n, d.out, d.inp),
-            grad,
-            (l > 0).then_some(&mut *d_h),
-            (&mut s.t1, &mut s.t2),
-        );
-    }
 }
 
 #[cfg(test)]
