@@ -7,12 +7,12 @@ rmw_cyclonedds loads) on a keystore made by `radar security`: the native Cyclone
   parses both documents; then it creates the reader its permissions allow.
 * Cyclone enforces them: a reader the enclave's permissions do not allow is refused, and a
   permissions document changed after signing is rejected.
-* The handshake between RustDDS 0.15.1 and Cyclone 0.10.2 fails (strict xfail, so that the
-  day it works this test says so): Cyclone sends the key agreement algorithm of its handshake
-  request NUL-terminated ("ECDH+prime256v1-CEUM\\0"), and RustDDS compares it byte for byte
-  with "ECDH+prime256v1-CEUM" and rejects the request ("Unexpected c_kagree_algo in handshake
-  request"); its check of a handshake reply is the same. Authentication never completes, so
-  no secure endpoint of one matches the other.
+* The two authenticate and exchange data both ways: a secure `radar topic echo` reads Cyclone's
+  writer, and a secure echo node answers a Cyclone writer's observations with commands a
+  Cyclone reader takes. RustDDS 0.15.1 needed the project's fixes for this
+  (patches/rustdds-0.15.1: Cyclone sends its algorithm names NUL-terminated and leaves
+  optional handshake fields out; a NONE payload token made it reject the endpoint tokens; and
+  an initiator's crypto tokens sent right after the final handshake message were lost).
 """
 
 from __future__ import annotations
@@ -49,8 +49,8 @@ def radar() -> Path:
 
 @pytest.fixture
 def keystore(radar, tmp_path) -> Path:
-    """A keystore with /radar/cyclone (may read and write /radar/cmd/attacked) and
-    /radar/observer (may read it)."""
+    """A keystore with /radar/cyclone (may read and write /radar/cmd/attacked), /radar/observer
+    (may read it) and the enclaves of the echo node's round trip."""
     ks = tmp_path / "keystore"
 
     def run(*args: str):
@@ -68,6 +68,21 @@ def keystore(radar, tmp_path) -> Path:
         "/radar/cmd/attacked",
     )
     run("create-enclave", str(ks), "/radar/observer", "--subscribe", "/radar/cmd/attacked")
+    # The echo node's round trip: a Cyclone writer of observations, the secure echo node
+    # (observations in, commands and perturbations out), a Cyclone reader of the commands.
+    run("create-enclave", str(ks), "/radar/cyclone_obs", "--publish", "/radar/sensor/attacked")
+    run("create-enclave", str(ks), "/radar/cyclone_cmd", "--subscribe", "/radar/cmd/raw")
+    run(
+        "create-enclave",
+        str(ks),
+        "/radar/echo",
+        "--subscribe",
+        "/radar/sensor/attacked",
+        "--publish",
+        "/radar/cmd/raw",
+        "--publish",
+        "/radar/attack/actuator",
+    )
     return ks
 
 
@@ -114,11 +129,6 @@ def test_cyclone_accepts_and_enforces_the_keystore(cyclone_peer, keystore, domai
     assert "permissions" in out.lower(), out
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="RustDDS 0.15.1 rejects Cyclone 0.10.2's handshake: c.kagree_algo arrives "
-    "NUL-terminated (ECDH+prime256v1-CEUM\\0) and is compared byte for byte",
-)
 def test_cyclone_publishes_into_a_secure_rustdds_reader(cyclone_peer, keystore, radar, domain):
     echo = NodeProcess(
         radar,
@@ -151,3 +161,46 @@ def test_cyclone_publishes_into_a_secure_rustdds_reader(cyclone_peer, keystore, 
     finally:
         echo.stop()
         pub.stop()
+
+
+def test_a_secure_rustdds_node_answers_cyclone_both_ways(
+    cyclone_peer, keystore, echo_binary, domain
+):
+    """Cyclone -> RustDDS -> Cyclone, every hop authenticated and access-controlled: the echo
+    node (enclave /radar/echo) answers each observation a Cyclone writer sends with a command
+    (the negated first value, the same step) that a second Cyclone participant reads."""
+    from test_native_peers import OBSERVATION, assignments, messages
+
+    env = {k: v for k, v in secure_env(keystore, "").items() if k != "ROS_SECURITY_ENCLAVE_OVERRIDE"}
+    sub = NodeProcess(
+        cyclone_peer,
+        domain,
+        ["sub", "/radar/cmd/raw", COMMAND, "--count", "1", "--timeout", "30"],
+        secure_env(keystore, "/radar/cyclone_cmd"),
+    )
+    node = NodeProcess(echo_binary, domain, ["--ros-args", "--enclave", "/radar/echo"], env)
+    pub = NodeProcess(
+        cyclone_peer,
+        domain,
+        [
+            "pub",
+            "/radar/sensor/attacked",
+            "radar_msgs/msg/Observation",
+            "--count",
+            "0",
+            "--timeout",
+            "30",
+            *assignments(OBSERVATION),
+        ],
+        secure_env(keystore, "/radar/cyclone_obs"),
+    )
+    try:
+        wait_for("the Cyclone reader to exit", lambda: sub.proc.poll() is not None, timeout=40)
+        got = messages(sub)
+        assert sub.proc.returncode == 0 and got, f"{sub.output()}\n--- echo node:\n{node.output()[-3000:]}"
+        assert got[0]["step"] == OBSERVATION["step"], got[0]
+        assert got[0]["values"] == [-OBSERVATION["values"][0]], got[0]
+    finally:
+        sub.stop()
+        pub.stop()
+        node.stop()
