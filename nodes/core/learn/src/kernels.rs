@@ -22,6 +22,31 @@ pub(crate) struct Dense {
     pub(crate) b: Range<usize>,
 }
 
+/// The optimiser's slots (`slot(name)`: where a variable lies in the flat buffer), read with
+/// the sizes the gradient code expects: every variable must exist with its size.
+pub(crate) struct Slots<F: Fn(&str) -> Option<Range<usize>>>(pub(crate) F);
+
+impl<F: Fn(&str) -> Option<Range<usize>>> Slots<F> {
+    /// The range of variable `name`, which must hold `len` values.
+    pub(crate) fn get(&self, name: &str, len: usize) -> Result<Range<usize>, String> {
+        let r = (self.0)(name).ok_or_else(|| format!("no variable {name}"))?;
+        if r.len() != len {
+            return Err(format!("{name} has {} values, expected {len}", r.len()));
+        }
+        Ok(r)
+    }
+
+    /// The linear layer `prefix.weight` (`out × inp`) and `prefix.bias`.
+    pub(crate) fn dense(&self, prefix: &str, inp: usize, out: usize) -> Result<Dense, String> {
+        Ok(Dense {
+            inp,
+            out,
+            w: self.get(&format!("{prefix}.weight"), inp * out)?,
+            b: self.get(&format!("{prefix}.bias"), out)?,
+        })
+    }
+}
+
 pub(crate) fn sized(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
     v.clear();
     v.resize(n, 0.0);

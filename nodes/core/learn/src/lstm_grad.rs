@@ -23,8 +23,9 @@ use std::ops::Range;
 use radar_policy_runtime::Activation;
 
 use crate::kernels::{
-    Dense, Packed, Scratch, axpy_rows, axpy_rows_packed, dense_forward, exp_f32, fma_available,
-    linear_backward, sigmoid, sized, tanh_f32, tower_backward, tower_forward, transpose,
+    Dense, Packed, Scratch, Slots, axpy_rows, axpy_rows_packed, dense_forward, exp_f32,
+    fma_available, linear_backward, sigmoid, sized, tanh_f32, tower_backward, tower_forward,
+    transpose,
 };
 
 /// Where each variable of the learned adversary (separate critic) lies in the flat buffer.
@@ -73,21 +74,9 @@ impl Layout {
         xi: usize,
         mean_scale: f32,
     ) -> Result<Self, String> {
-        let get = |name: &str, len: usize| -> Result<Range<usize>, String> {
-            let r = slot(name).ok_or_else(|| format!("no variable {name}"))?;
-            if r.len() != len {
-                return Err(format!("{name} has {} values, expected {len}", r.len()));
-            }
-            Ok(r)
-        };
-        let dense = |prefix: &str, inp: usize, out: usize| -> Result<Dense, String> {
-            Ok(Dense {
-                inp,
-                out,
-                w: get(&format!("{prefix}.weight"), inp * out)?,
-                b: get(&format!("{prefix}.bias"), out)?,
-            })
-        };
+        let slots = Slots(slot);
+        let get = |name: &str, len: usize| slots.get(name, len);
+        let dense = |prefix: &str, inp: usize, out: usize| slots.dense(prefix, inp, out);
         let g = 4 * hidden;
         let mut lstm = Vec::with_capacity(layers);
         let mut tower = Vec::with_capacity(layers);

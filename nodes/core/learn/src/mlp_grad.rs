@@ -21,8 +21,8 @@ use std::ops::Range;
 use radar_policy_runtime::Activation;
 
 use crate::kernels::{
-    Dense, Scratch, dense_forward, exp_f32, fma_available, linear_backward, sized, tower_backward,
-    tower_forward, transpose,
+    Dense, Scratch, Slots, dense_forward, exp_f32, fma_available, linear_backward, sized,
+    tower_backward, tower_forward, transpose,
 };
 
 /// The cost critic's variables.
@@ -71,21 +71,9 @@ impl Layout {
         total: usize,
         shape: &Shape<'_>,
     ) -> Result<Self, String> {
-        let get = |name: &str, len: usize| -> Result<Range<usize>, String> {
-            let r = slot(name).ok_or_else(|| format!("no variable {name}"))?;
-            if r.len() != len {
-                return Err(format!("{name} has {} values, expected {len}", r.len()));
-            }
-            Ok(r)
-        };
-        let dense = |name: &str, inp: usize, out: usize| -> Result<Dense, String> {
-            Ok(Dense {
-                inp,
-                out,
-                w: get(&format!("{name}.weight"), inp * out)?,
-                b: get(&format!("{name}.bias"), out)?,
-            })
-        };
+        let slots = Slots(slot);
+        let get = |name: &str, len: usize| slots.get(name, len);
+        let dense = |prefix: &str, inp: usize, out: usize| slots.dense(prefix, inp, out);
         let trunk = |prefix: &str, widths: &[usize]| -> Result<(Vec<Dense>, usize), String> {
             let mut layers = Vec::with_capacity(widths.len());
             let mut inp = shape.obs_dim;
