@@ -24,7 +24,7 @@ use plan::{Part, Profile, ProfileName, Stage};
 pub struct ReproduceArgs {
     #[command(subcommand)]
     command: Option<ReproduceCommand>,
-    /// Profile: smoke (plumbing, minutes), quick (2 seeds, reduced budgets, 1 to 2 hours on
+    /// Profile: smoke (plumbing, minutes), quick (2 seeds, reduced budgets, about an hour on
     /// 2 cores), standard (the protocol's 5 seeds, 100 episodes and 200 k-step adversaries,
     /// training budgets from the learning curves: 400 k lane / 200 k grid steps), paper (the
     /// full protocol: 2 M steps, 5 seeds, 100 episodes).
