@@ -98,10 +98,8 @@ fn grid_solve_matches_the_pandapower_reference() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let got: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let reference: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&input).unwrap()).unwrap();
+    let got: serde_json::Value = read_json(&out);
+    let reference: serde_json::Value = read_json(&input);
     let got = got["cases"].as_array().unwrap();
     let reference = reference["cases"].as_array().unwrap();
     assert_eq!(got.len(), reference.len());
@@ -256,8 +254,7 @@ fn demo_runs_both_benchmarks_under_every_attack() {
         json.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows: serde_json::Value = read_json(&json);
     let rows = rows.as_array().unwrap();
     assert_eq!(rows.len(), 8);
     for r in rows {
@@ -327,8 +324,7 @@ fn train_writes_policy_summary_and_checkpoint_and_refuses_to_overwrite() {
             .skip(1)
             .all(|l| l.split(',').count() == header.len())
     );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_json(out.join("summary.json"));
     for key in [
         "steps",
         "wall_seconds",
@@ -497,10 +493,8 @@ fn launch_through_the_graph_equals_eval_in_process() {
     launch_args.extend(common);
     let o = radar_on("78", &launch_args).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let e: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&eval_json).unwrap()).unwrap();
-    let l: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&launch_json).unwrap()).unwrap();
+    let e: serde_json::Value = read_json(&eval_json);
+    let l: serde_json::Value = read_json(&launch_json);
     let graph: Vec<f64> = l["episode_returns"]
         .as_array()
         .unwrap()
@@ -566,8 +560,7 @@ fn attack_train_then_eval_with_the_learned_adversary() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let report: serde_json::Value = read_json(&out);
     assert_eq!(report["episodes"], 2);
     assert_eq!(report["corr_len"], 10);
     assert_eq!(report["target"], "actuator");
@@ -623,8 +616,7 @@ fn policy_builtin_writes_the_controllers_as_frozen_policies() {
         let dir = tmp(&format!("builtin-{env}"));
         let _ = std::fs::remove_dir_all(&dir);
         let d = dir.to_str().unwrap();
-        let o = radar(&["policy", "builtin", "--env", env, "--out", d]);
-        assert!(o.status.success(), "{}", stderr(&o));
+        builtin_policy(env, &dir);
         let json = dir.join("eval.json");
         let o = radar(&[
             "eval",
@@ -638,8 +630,7 @@ fn policy_builtin_writes_the_controllers_as_frozen_policies() {
             json.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
-        let r: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let r: serde_json::Value = read_json(&json);
         let s = r.get("summary").unwrap_or(&r);
         let ret = s["return_mean"].as_f64().unwrap();
         assert!(ret > floor, "{env}: built-in policy returns {ret}");

@@ -35,7 +35,7 @@ fn replay(bag: &Path, policy: &Path, json: &Path) -> serde_json::Value {
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("max_abs_action_diff"), "{out}");
-    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+    read_json(json)
 }
 
 #[test]

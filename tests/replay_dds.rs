@@ -89,8 +89,7 @@ fn replay_publishes_the_bag_and_record_captures_it() {
     );
     let stdout = String::from_utf8_lossy(&played.stdout);
     assert!(stdout.contains("messages/s"), "{stdout}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let report: serde_json::Value = read_json(&json);
     assert_eq!(report["messages"], 200, "{report}");
     assert_eq!(report["passes"], 1, "{report}");
 
@@ -400,8 +399,7 @@ fn replay_loops_until_interrupted() {
         .unwrap();
     assert!(killed.success());
     assert!(recorder.wait().unwrap().success());
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let report: serde_json::Value = read_json(&json);
     let passes = report["passes"].as_u64().unwrap();
     assert!(passes >= 2, "{report}");
     let states = report["topics"]["/radar/state"].as_u64().unwrap();

@@ -121,7 +121,7 @@ fn launch(
 }
 
 fn returns_and_costs(json: &Path) -> (Vec<f64>, Vec<f64>) {
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+    let v = read_json(json);
     let list = |k: &str| -> Vec<f64> {
         v[k].as_array()
             .unwrap_or_else(|| panic!("{k} in {v}"))
@@ -146,17 +146,7 @@ fn a_secure_graph_keeps_an_unauthenticated_injector_out_and_lets_its_enclaves_ec
     let bins = build_node_binaries();
     let dir = fresh("security-graph");
     std::fs::create_dir_all(&dir).unwrap();
-    let policy_dir = dir.join("linear");
-    let o = radar(&[
-        "policy",
-        "builtin",
-        "--env",
-        "lane_keeping",
-        "--out",
-        policy_dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let policy = policy_dir.join("policy.json");
+    let policy = builtin_policy("lane_keeping", &dir.join("linear"));
     // The unattacked result, in process (the graph reproduces it bit for bit).
     let eval_json = dir.join("eval.json");
     let o = radar(&[

@@ -53,6 +53,29 @@ pub fn repo(rel: &str) -> String {
         .to_string()
 }
 
+/// A JSON file (a `--json` report, a run's `summary.json`) as a value.
+pub fn read_json(path: impl AsRef<Path>) -> serde_json::Value {
+    let path = path.as_ref();
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// `radar policy builtin --env ENV --out DIR` (the tuned controller as a frozen policy), which
+/// must succeed; returns DIR's `policy.json`.
+pub fn builtin_policy(env: &str, dir: &Path) -> PathBuf {
+    let o = radar(&[
+        "policy",
+        "builtin",
+        "--env",
+        env,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    dir.join("policy.json")
+}
+
 /// The process's standard error as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
