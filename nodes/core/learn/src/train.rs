@@ -799,9 +799,9 @@ impl Trainer {
             rows.extend([ro.logp[i], adv[i] as f32, ret_r[i] as f32, ret_c[i] as f32]);
         }
         // The Rust gradient serves every method here but sa_ppo (its regulariser's PGD runs
-        // through libtorch's autograd); the table goes to libtorch only for that path.
-        let rust = sa_eps_of(&self.cfg, self.steps).is_none() && self.fast.is_some();
-        let rows_t = if rust {
+        // through libtorch's autograd; `FastGrad::for_method` leaves it out); the table goes to
+        // libtorch only for that path.
+        let rows_t = if self.fast.is_some() {
             None
         } else {
             Some(to_tensor(&rows, &[b as i64, width])?)
