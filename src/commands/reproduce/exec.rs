@@ -370,6 +370,9 @@ pub struct Counts {
     pub pending: usize,
 }
 
+/// The environment variable of the trainer's thread count ([`radar_learn::learner_threads`]).
+const LEARNER_THREADS: &str = "RADAR_LEARNER_THREADS";
+
 /// Runs every pending entry of the plan in `dir` with `jobs` parallel `run-one` processes, in
 /// dependency order, printing progress and ETA to stderr (unless `quiet`). Returns the final
 /// counts; stops early (without recording anything for the runs in flight) on Ctrl-C.
@@ -381,6 +384,9 @@ pub fn run_plan(
     interrupted: &AtomicBool,
 ) -> anyhow::Result<Counts> {
     let radar: PathBuf = std::env::current_exe().context("locating the radar binary")?;
+    // Parallel runs already fill the cores: each run's trainer keeps to one thread (its
+    // results do not depend on the count) unless the caller chose one.
+    let one_learner_thread = jobs > 1 && std::env::var_os(LEARNER_THREADS).is_none();
     let mut state: BTreeMap<&str, Status> = BTreeMap::new();
     for r in &plan.runs {
         state.insert(r.id.as_str(), status(dir, plan, r)?);
@@ -450,13 +456,17 @@ pub fn run_plan(
                 if !ready {
                     continue;
                 }
-                let child = Command::new(&radar)
-                    .args(["reproduce", "run-one"])
+                let mut cmd = Command::new(&radar);
+                cmd.args(["reproduce", "run-one"])
                     .arg(dir)
                     .arg(&r.id)
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())
-                    .stderr(Stdio::inherit())
+                    .stderr(Stdio::inherit());
+                if one_learner_thread {
+                    cmd.env(LEARNER_THREADS, "1");
+                }
+                let child = cmd
                     .spawn()
                     .with_context(|| format!("starting {}", radar.display()))?;
                 running.push((r, child, Instant::now()));

@@ -223,6 +223,8 @@ set -euo pipefail
 stage="${{1:?usage: {file} train|eval}}"
 case "$stage" in train|eval) ;; *) echo "stage must be train or eval" >&2; exit 2 ;; esac
 dir='{d}'
+# One CPU per task: the trainer keeps to one thread (its results do not depend on the count).
+export RADAR_LEARNER_THREADS="${{RADAR_LEARNER_THREADS:-1}}"
 id=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$dir/ids-$stage.txt")
 [ -n "$id" ] || {{ echo "no run $SLURM_ARRAY_TASK_ID in $dir/ids-$stage.txt" >&2; exit 2; }}
 exec "${{RADAR:-radar}}" reproduce run-one "$dir" "$id"

@@ -132,10 +132,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
-    let (rust, torch) = radar_learn::train::gradient_step_milliseconds(15)?;
+    let (rust, split, torch) = radar_learn::train::gradient_step_milliseconds(15)?;
     println!(
         "policy and critics' gradient step (2x256 nets + cost head, 64 samples, best of 15 x 20): \
-         Rust {rust:.2} ms, libtorch autograd {torch:.2} ms ({:.2}x)",
+         Rust {rust:.2} ms ({split:.2} ms split over two threads), libtorch autograd {torch:.2} ms \
+         ({:.2}x)",
         torch / rust
     );
     if methods

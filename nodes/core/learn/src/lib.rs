@@ -111,10 +111,13 @@ pub fn torch_single_thread() {
 }
 
 /// How many threads a [`Trainer`] spreads an update over: 2 (default) runs a learned
-/// adversary's update beside the victim's; 1 runs both on the calling thread, in the order
-/// Algorithm 1 reads. Set by the environment variable `RADAR_LEARNER_THREADS` (`1` or `2`;
-/// anything else is ignored with a warning). The two updates share no variables, optimiser or
-/// random stream, so both settings give the same weights bit for bit.
+/// adversary's update beside the victim's, and, for a method without one, each of the
+/// victim's gradient steps as two halves at once (the policy's, the value net's with the cost
+/// critic); 1 runs everything on the calling thread, in the order Algorithm 1 reads. Set by the
+/// environment variable `RADAR_LEARNER_THREADS` (`1` or `2`; anything else is ignored with a
+/// warning). The two updates, and the two halves, share no variables, optimiser or random
+/// stream, so both settings give the same weights bit for bit (tested). `radar reproduce` with
+/// more than one job sets it to 1 for its runs, which already fill the cores.
 pub fn learner_threads() -> usize {
     parse_learner_threads(std::env::var("RADAR_LEARNER_THREADS").ok().as_deref())
 }

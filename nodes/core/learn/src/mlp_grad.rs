@@ -128,26 +128,59 @@ pub(crate) struct Losses {
     pub(crate) cost: f64,
 }
 
-/// Buffers reused from step to step (sized on first use).
+/// One side's buffers, reused from step to step (sized on first use): the policy's (its trunk,
+/// the mean, the log-ratios) or the value net's (its trunk, a cost net's trunk, the value and
+/// the cost value).
 #[derive(Debug, Default)]
-pub(crate) struct Workspace {
-    obs: Vec<f32>,
-    /// Each trunk's kept activations (after the non-linearity), per layer `[n, width]`.
-    pi: Vec<Vec<f32>>,
-    v: Vec<Vec<f32>>,
+struct Side {
+    /// The trunk's kept activations (after the non-linearity), per layer `[n, width]`.
+    acts: Vec<Vec<f32>>,
+    /// A cost net's trunk (value side only).
     c: Vec<Vec<f32>>,
-    mean: Vec<f32>,
-    value: Vec<f32>,
+    /// The mean (policy) or the value.
+    out: Vec<f32>,
     cost: Vec<f32>,
     log_ratio: Vec<f32>,
     /// Transposed weights.
     wt: Vec<f32>,
     /// Backward scratch.
     d_out: Vec<f32>,
+    d_cost: Vec<f32>,
     d_h: Vec<f32>,
     d_h2: Vec<f32>,
     d_z: Vec<f32>,
     scratch: Scratch,
+}
+
+/// Which half of the loss a [`Side`] computes.
+#[derive(Debug, Clone, Copy)]
+enum Half {
+    /// The clipped surrogate (and entropy bonus) through the policy MLP and its log-std.
+    Policy,
+    /// The value net's and the cost critic's squared errors.
+    Value,
+}
+
+/// The value half's thread needs little stack (its buffers are on the heap); a small one is
+/// cheaper to map at every step.
+const VALUE_THREAD_STACK: usize = 128 * 1024;
+
+/// Buffers reused from step to step (sized on first use).
+///
+/// The policy and the value net share no variable, so their halves of the loss and gradient
+/// are independent computations: with [`Workspace::split`] the value half runs on a second
+/// thread into a buffer of its own while the policy half runs on the caller's, then its ranges
+/// are copied over. Each half does the same operations in the same order either way, so the
+/// gradient is the same bits with and without the split (tested).
+#[derive(Debug, Default)]
+pub(crate) struct Workspace {
+    obs: Vec<f32>,
+    pi: Side,
+    v: Side,
+    /// The value half's gradient when it runs on its own thread.
+    v_grad: Vec<f32>,
+    /// Run the value half on a second thread.
+    pub(crate) split: bool,
 }
 
 impl Workspace {
@@ -162,111 +195,185 @@ impl Workspace {
         k: LossConsts,
         grad: &mut [f32],
     ) -> Losses {
-        #[cfg(target_arch = "x86_64")]
-        if fma_available() {
-            #[allow(unsafe_code)]
-            // SAFETY: the only precondition of a `#[target_feature(enable = "avx2,fma")]`
-            // function is that the CPU supports both, which was detected just above.
-            return unsafe { self.loss_and_grad_fma(p, lay, mb, k, grad) };
-        }
-        self.loss_and_grad_portable(p, lay, mb, k, grad)
-    }
-
-    /// The log-ratios (new − behaviour log-likelihood) of the last minibatch.
-    pub(crate) fn log_ratios(&self) -> &[f32] {
-        &self.log_ratio
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn loss_and_grad_fma(
-        &mut self,
-        p: &[f32],
-        lay: &Layout,
-        mb: Minibatch<'_>,
-        k: LossConsts,
-        grad: &mut [f32],
-    ) -> Losses {
-        self.loss_and_grad_portable(p, lay, mb, k, grad)
-    }
-
-    #[inline(always)]
-    fn loss_and_grad_portable(
-        &mut self,
-        p: &[f32],
-        lay: &Layout,
-        mb: Minibatch<'_>,
-        k: LossConsts,
-        grad: &mut [f32],
-    ) -> Losses {
-        let (od, ad) = (lay.obs_dim, lay.act_dim);
-        let width = od + ad + 4;
+        let od = lay.obs_dim;
+        let width = od + lay.act_dim + 4;
         let n = mb.index.len();
-        grad[..lay.total].fill(0.0);
         let obs = sized(&mut self.obs, n * od);
         for (dst, &i) in obs.chunks_exact_mut(od.max(1)).zip(mb.index) {
             let i = i as usize;
             dst.copy_from_slice(&mb.rows[i * width..i * width + od]);
         }
-        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
+        let obs = &self.obs[..];
+        let grad = &mut grad[..lay.total];
+        grad.fill(0.0);
+        let (pl, (vl, cl)) = if self.split {
+            let v_grad = sized(&mut self.v_grad, lay.total);
+            v_grad.fill(0.0);
+            let (pi, v) = (&mut self.pi, &mut self.v);
+            let (pl, value) = std::thread::scope(|s| {
+                let value = std::thread::Builder::new()
+                    .stack_size(VALUE_THREAD_STACK)
+                    .spawn_scoped(s, || v.half(Half::Value, p, lay, obs, mb, k, v_grad));
+                let (pl, _) = pi.half(Half::Policy, p, lay, obs, mb, k, grad);
+                let value = value.ok().map(|h| {
+                    h.join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                });
+                (pl, value)
+            });
+            // A thread that could not start leaves the value half to this one.
+            let value = value.unwrap_or_else(|| {
+                self.v
+                    .half(Half::Value, p, lay, obs, mb, k, &mut self.v_grad)
+            });
+            for r in lay.value_ranges() {
+                grad[r.clone()].copy_from_slice(&self.v_grad[r]);
+            }
+            (pl, value)
+        } else {
+            let (pl, _) = self.pi.half(Half::Policy, p, lay, obs, mb, k, grad);
+            (pl, self.v.half(Half::Value, p, lay, obs, mb, k, grad))
+        };
+        let nf = n as f32;
+        Losses {
+            policy: f64::from(-pl / nf),
+            value: f64::from(vl / nf),
+            cost: f64::from(cl / nf),
+        }
+    }
 
-        // Forward: the policy's mean, the value and the cost value.
-        let pi_top = tower_forward(
-            &mut self.pi,
+    /// The log-ratios (new − behaviour log-likelihood) of the last minibatch.
+    pub(crate) fn log_ratios(&self) -> &[f32] {
+        &self.pi.log_ratio
+    }
+}
+
+impl Layout {
+    /// The ranges of the value half's variables (the value net and the cost critic).
+    fn value_ranges(&self) -> impl Iterator<Item = Range<usize>> + '_ {
+        let cost: Vec<&Dense> = match &self.cost {
+            CostLayout::None => Vec::new(),
+            CostLayout::Head(out) => vec![out],
+            CostLayout::Net(layers, out) => layers.iter().chain([out]).collect(),
+        };
+        self.v
+            .iter()
+            .chain([&self.v_out])
+            .chain(cost)
+            .flat_map(|d| [d.w.clone(), d.b.clone()])
+    }
+}
+
+impl Side {
+    /// One half of the loss and its gradient (into this half's ranges of `grad`, which must be
+    /// zero there): the policy's surrogate sum (and 0), or the value's and the cost's sums of
+    /// squared errors.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the kernel's operands, each a distinct buffer"
+    )]
+    fn half(
+        &mut self,
+        half: Half,
+        p: &[f32],
+        lay: &Layout,
+        obs: &[f32],
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> (f32, f32) {
+        #[cfg(target_arch = "x86_64")]
+        if fma_available() {
+            #[allow(unsafe_code)]
+            // SAFETY: the only precondition of a `#[target_feature(enable = "avx2,fma")]`
+            // function is that the CPU supports both, which was detected just above.
+            return unsafe { self.half_fma(half, p, lay, obs, mb, k, grad) };
+        }
+        self.half_portable(half, p, lay, obs, mb, k, grad)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the kernel's operands, each a distinct buffer"
+    )]
+    fn half_fma(
+        &mut self,
+        half: Half,
+        p: &[f32],
+        lay: &Layout,
+        obs: &[f32],
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> (f32, f32) {
+        self.half_portable(half, p, lay, obs, mb, k, grad)
+    }
+
+    #[inline(always)]
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the kernel's operands, each a distinct buffer"
+    )]
+    fn half_portable(
+        &mut self,
+        half: Half,
+        p: &[f32],
+        lay: &Layout,
+        obs: &[f32],
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> (f32, f32) {
+        match half {
+            Half::Policy => (self.policy(p, lay, obs, mb, k, grad), 0.0),
+            Half::Value => self.value(p, lay, obs, mb, k, grad),
+        }
+    }
+
+    /// The policy half: the mean, the clipped surrogate's sum over the minibatch, and its
+    /// gradient (with the entropy bonus's) with respect to the policy MLP and the log-std.
+    #[inline(always)]
+    fn policy(
+        &mut self,
+        p: &[f32],
+        lay: &Layout,
+        obs: &[f32],
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> f32 {
+        let (od, ad) = (lay.obs_dim, lay.act_dim);
+        let width = od + ad + 4;
+        let n = mb.index.len();
+        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
+        let top = tower_forward(
+            &mut self.acts,
             &lay.pi,
             lay.activation,
             p,
-            &self.obs,
+            obs,
             n,
             &mut self.wt,
         );
-        head_forward(pi_top, &lay.mean, p, n, &mut self.wt, &mut self.mean);
-        let v_top = tower_forward(
-            &mut self.v,
-            &lay.v,
-            lay.activation,
-            p,
-            &self.obs,
-            n,
-            &mut self.wt,
-        );
-        head_forward(v_top, &lay.v_out, p, n, &mut self.wt, &mut self.value);
-        match &lay.cost {
-            CostLayout::None => {}
-            CostLayout::Head(out) => head_forward(v_top, out, p, n, &mut self.wt, &mut self.cost),
-            CostLayout::Net(layers, out) => {
-                let c_top = tower_forward(
-                    &mut self.c,
-                    layers,
-                    lay.activation,
-                    p,
-                    &self.obs,
-                    n,
-                    &mut self.wt,
-                );
-                head_forward(c_top, out, p, n, &mut self.wt, &mut self.cost);
-            }
-        }
+        head_forward(top, &lay.mean, p, n, &mut self.wt, &mut self.out);
 
-        // Loss terms and their gradients with respect to the mean, the log-std, the values.
         let nf = n as f32;
         let log_std = &p[lay.log_std.clone()];
         let sd: Vec<f32> = log_std.iter().map(|l| exp_f32(*l)).collect();
         let log_norm = (0.5 * (2.0 * std::f64::consts::PI).ln()) as f32;
-        let (mut pl, mut vl, mut cl) = (0f32, 0f32, 0f32);
+        let mut pl = 0f32;
         let d_mean = sized(&mut self.d_out, n * ad);
         let mut d_log_std = vec![0f32; ad];
-        let mut d_value = vec![0f32; n];
-        let mut d_cost = vec![0f32; n];
         let log_ratios = sized(&mut self.log_ratio, n);
-        let has_cost = !matches!(lay.cost, CostLayout::None);
         for i in 0..n {
             let r = row(i);
             let (a, tail) = (&r[od..od + ad], &r[od + ad..]);
-            let (logp, adv, ret, cret) = (tail[0], tail[1], tail[2], tail[3]);
+            let (logp, adv) = (tail[0], tail[1]);
             let mut lp = 0f32;
             for x in 0..ad {
-                let z = (a[x] - self.mean[i * ad + x]) / sd[x];
+                let z = (a[x] - self.out[i * ad + x]) / sd[x];
                 lp += z * z * -0.5 - log_std[x] - log_norm;
             }
             let log_ratio = lp - logp;
@@ -275,20 +382,12 @@ impl Workspace {
             let s1 = ratio * adv;
             let s2 = ratio.clamp(1.0 - k.clip, 1.0 + k.clip) * adv;
             pl += s1.min(s2);
-            let dv = self.value[i] - ret;
-            vl += dv * dv;
-            d_value[i] = k.vf_coef * 2.0 * dv / nf;
-            if has_cost {
-                let dc = self.cost[i] - cret;
-                cl += dc * dc;
-                d_cost[i] = k.vf_coef * 2.0 * dc / nf;
-            }
             // d(−mean of min)/d ratio: the unclipped branch when it is the smaller (ties
             // included: there the clipped branch equals it and passes the gradient too).
             let d_ratio = if s1 <= s2 { -adv / nf } else { 0.0 };
             let d_lp = d_ratio * ratio;
             for x in 0..ad {
-                let z = (a[x] - self.mean[i * ad + x]) / sd[x];
+                let z = (a[x] - self.out[i * ad + x]) / sd[x];
                 d_mean[i * ad + x] = d_lp * (z / sd[x]);
                 d_log_std[x] += d_lp * (z * z - 1.0);
             }
@@ -297,44 +396,97 @@ impl Workspace {
             *g = *d - k.ent_coef;
         }
 
-        // Backward: the policy, then the value net (with the cost head's share of its trunk),
-        // then a cost net of its own.
-        let (d_out, d_h, d_h2, d_z) = (
-            &mut self.d_out,
-            &mut self.d_h,
-            &mut self.d_h2,
-            &mut self.d_z,
-        );
         let s = &mut self.scratch;
-        let top = self.pi.last().map_or(&self.obs[..], Vec::as_slice);
-        head_backward(d_out, top, &lay.mean, p, n, grad, d_h, s);
+        let top = self.acts.last().map_or(obs, Vec::as_slice);
+        head_backward(&self.d_out, top, &lay.mean, p, n, grad, &mut self.d_h, s);
         tower_backward(
-            &self.pi,
+            &self.acts,
             &lay.pi,
             lay.activation,
             p,
-            &self.obs,
+            obs,
             n,
             grad,
-            d_h,
-            d_z,
+            &mut self.d_h,
+            &mut self.d_z,
             s,
         );
+        pl
+    }
 
-        let top = self.v.last().map_or(&self.obs[..], Vec::as_slice);
-        head_backward(&d_value, top, &lay.v_out, p, n, grad, d_h, s);
+    /// The value half: the value (and cost value), the sums of their squared errors, and their
+    /// gradient with respect to the value net (with the cost head's share of its trunk) and a
+    /// cost net of its own.
+    #[inline(always)]
+    fn value(
+        &mut self,
+        p: &[f32],
+        lay: &Layout,
+        obs: &[f32],
+        mb: Minibatch<'_>,
+        k: LossConsts,
+        grad: &mut [f32],
+    ) -> (f32, f32) {
+        let (od, ad) = (lay.obs_dim, lay.act_dim);
+        let width = od + ad + 4;
+        let n = mb.index.len();
+        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
+        let v_top = tower_forward(
+            &mut self.acts,
+            &lay.v,
+            lay.activation,
+            p,
+            obs,
+            n,
+            &mut self.wt,
+        );
+        head_forward(v_top, &lay.v_out, p, n, &mut self.wt, &mut self.out);
+        match &lay.cost {
+            CostLayout::None => {}
+            CostLayout::Head(out) => head_forward(v_top, out, p, n, &mut self.wt, &mut self.cost),
+            CostLayout::Net(layers, out) => {
+                let c_top =
+                    tower_forward(&mut self.c, layers, lay.activation, p, obs, n, &mut self.wt);
+                head_forward(c_top, out, p, n, &mut self.wt, &mut self.cost);
+            }
+        }
+
+        let nf = n as f32;
+        let (mut vl, mut cl) = (0f32, 0f32);
+        let d_value = sized(&mut self.d_out, n);
+        let d_cost = sized(&mut self.d_cost, n);
+        let has_cost = !matches!(lay.cost, CostLayout::None);
+        for i in 0..n {
+            let tail = &row(i)[od + ad..];
+            let (ret, cret) = (tail[2], tail[3]);
+            let dv = self.out[i] - ret;
+            vl += dv * dv;
+            d_value[i] = k.vf_coef * 2.0 * dv / nf;
+            if has_cost {
+                let dc = self.cost[i] - cret;
+                cl += dc * dc;
+                d_cost[i] = k.vf_coef * 2.0 * dc / nf;
+            } else {
+                d_cost[i] = 0.0;
+            }
+        }
+
+        let (d_h, d_h2, d_z) = (&mut self.d_h, &mut self.d_h2, &mut self.d_z);
+        let s = &mut self.scratch;
+        let top = self.acts.last().map_or(obs, Vec::as_slice);
+        head_backward(&self.d_out, top, &lay.v_out, p, n, grad, d_h, s);
         if let CostLayout::Head(out) = &lay.cost {
-            head_backward(&d_cost, top, out, p, n, grad, d_h2, s);
+            head_backward(&self.d_cost, top, out, p, n, grad, d_h2, s);
             for (a, b) in d_h.iter_mut().zip(d_h2.iter()) {
                 *a += b;
             }
         }
         tower_backward(
-            &self.v,
+            &self.acts,
             &lay.v,
             lay.activation,
             p,
-            &self.obs,
+            obs,
             n,
             grad,
             d_h,
@@ -342,14 +494,14 @@ impl Workspace {
             s,
         );
         if let CostLayout::Net(layers, out) = &lay.cost {
-            let top = self.c.last().map_or(&self.obs[..], Vec::as_slice);
-            head_backward(&d_cost, top, out, p, n, grad, d_h, s);
+            let top = self.c.last().map_or(obs, Vec::as_slice);
+            head_backward(&self.d_cost, top, out, p, n, grad, d_h, s);
             tower_backward(
                 &self.c,
                 layers,
                 lay.activation,
                 p,
-                &self.obs,
+                obs,
                 n,
                 grad,
                 d_h,
@@ -357,12 +509,7 @@ impl Workspace {
                 s,
             );
         }
-
-        Losses {
-            policy: f64::from(-pl / nf),
-            value: f64::from(vl / nf),
-            cost: f64::from(cl / nf),
-        }
+        (vl, cl)
     }
 }
 
@@ -478,6 +625,18 @@ mod tests {
             index: &index,
         };
         let got = ws.loss_and_grad(&p, &lay, mb, k, &mut grad);
+        // The value half on a thread of its own: the same bits.
+        let mut split = Workspace {
+            split: true,
+            ..Workspace::default()
+        };
+        let mut grad2 = vec![f32::NAN; lay.total];
+        for _ in 0..2 {
+            assert_eq!(split.loss_and_grad(&p, &lay, mb, k, &mut grad2), got);
+        }
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&grad), bits(&grad2), "{activation:?}, cost {cost:?}");
+        assert_eq!(bits(ws.log_ratios()), bits(split.log_ratios()));
 
         let width = (od + ad + 4) as i64;
         let table = Tensor::from_slice(&rows).view([b as i64, width]);

@@ -33,6 +33,7 @@
 //! the run's own ChaCha stream, so the same seed and config give identical weights.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use radar_attacks::{AttackKind, AttackSpec, Summary};
@@ -736,18 +737,27 @@ impl Trainer {
             a.update().map(|stats| (stats, t.elapsed().as_secs_f64()))
         };
         let mut adv = self.adv.take();
+        // Set when the adversary's update beside the victim's has ended.
+        let adversary_done = AtomicBool::new(false);
         let result = match adv.as_mut() {
             Some(a) if self.parallel => std::thread::scope(|s| {
-                let handle = s.spawn(move || adversary_update(a));
-                let victim = self.learn(&ro);
+                let done = &adversary_done;
+                let handle = s.spawn(move || {
+                    let r = adversary_update(a);
+                    done.store(true, Ordering::Release);
+                    r
+                });
+                let victim = self.learn(&ro, Some(done));
                 let adversary = handle.join().unwrap_or_else(|_| {
                     Err(LearnError::Config("the adversary update panicked".into()))
                 });
                 victim.and_then(|v| Ok((v, adversary?)))
             }),
-            Some(a) => adversary_update(a).and_then(|adversary| Ok((self.learn(&ro)?, adversary))),
+            Some(a) => {
+                adversary_update(a).and_then(|adversary| Ok((self.learn(&ro, None)?, adversary)))
+            }
             None => self
-                .learn(&ro)
+                .learn(&ro, None)
                 .map(|v| (v, (AdversaryStats::default(), 0.0))),
         };
         self.adv = adv;
@@ -765,7 +775,15 @@ impl Trainer {
 
     /// The victim's update on a collected rollout (PPO(-Lagrangian) and the dual step, or CPO);
     /// the timing and adversary fields of the result are filled in by [`Trainer::update`].
-    fn learn(&mut self, ro: &Rollout) -> Result<UpdateStats, LearnError> {
+    /// `adversary_done`: the flag of an adversary update running beside this one. Each gradient
+    /// step splits its halves over two threads when learner threads allow it and no adversary
+    /// update still runs beside (then the split would only contend with it for the cores:
+    /// measured slower); the split never changes a bit of the result.
+    fn learn(
+        &mut self,
+        ro: &Rollout,
+        adversary_done: Option<&AtomicBool>,
+    ) -> Result<UpdateStats, LearnError> {
         let (adv_r, ret_r) = self.gae(ro, &ro.rew, &ro.val, &ro.boot_val, &ro.last_val);
         let lagrangian = self.ac.has_cost_critic();
         let (adv_c, ret_c) = if lagrangian {
@@ -825,6 +843,8 @@ impl Trainer {
             for chunk in idx.chunks(mb) {
                 let n = chunk.len();
                 if let (Some(f), None) = (self.fast.as_mut(), &rows_t) {
+                    f.ws.split =
+                        self.parallel && adversary_done.is_none_or(|d| d.load(Ordering::Acquire));
                     let batch = mlp_grad::Minibatch {
                         rows: &rows,
                         index: chunk,
@@ -1240,14 +1260,11 @@ impl Trainer {
     }
 }
 
-/// (mean return, mean cost) of the episodes that ended in the rollout (NaN when none) and Ĵc:
-/// their mean cost, else the per-step cost rate times the horizon.
-/// Schulman's low-variance estimator of KL(old ‖ new), mean of (ρ − 1) − log ρ, and the
-/// fraction of samples with |ρ − 1| > clip, from the log-ratios log ρ.
 /// Times one PPO minibatch step's loss and gradient (64 samples, Table 2's 2×256 networks with
-/// a cost head, lane keeping's sizes) through the Rust path and through libtorch's autograd:
-/// the best of `rounds` × 20 steps each way, milliseconds per step.
-pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64), LearnError> {
+/// a cost head, lane keeping's sizes) through the Rust path on one thread, through the Rust
+/// path split over two ([`crate::learner_threads`]) and through libtorch's autograd: the best
+/// of `rounds` × 20 steps each way, milliseconds per step, in that order.
+pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), LearnError> {
     crate::torch_single_thread();
     let cfg = TrainConfig::for_method(Method::Radar);
     let t = Trainer::new(
@@ -1280,17 +1297,20 @@ pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64), LearnErro
     let p = t.adam.params()?.to_vec();
     let table = to_tensor(&rows, &[b as i64, width as i64])?;
     let vars: Vec<Tensor> = t.ac.var_store().variables().into_values().collect();
-    let (mut rust, mut torch) = (f64::MAX, f64::MAX);
+    let (mut rust, mut split, mut torch) = (f64::MAX, f64::MAX, f64::MAX);
     for _ in 0..rounds.max(1) {
-        let clock = Instant::now();
-        for _ in 0..20 {
-            let mb = mlp_grad::Minibatch {
-                rows: &rows,
-                index: &index,
-            };
-            ws.loss_and_grad(&p, &f.layout, mb, k, &mut grad);
+        for (on, best) in [(false, &mut rust), (true, &mut split)] {
+            ws.split = on;
+            let clock = Instant::now();
+            for _ in 0..20 {
+                let mb = mlp_grad::Minibatch {
+                    rows: &rows,
+                    index: &index,
+                };
+                ws.loss_and_grad(&p, &f.layout, mb, k, &mut grad);
+            }
+            *best = best.min(clock.elapsed().as_secs_f64() * 50.0);
         }
-        rust = rust.min(clock.elapsed().as_secs_f64() * 50.0);
         let clock = Instant::now();
         for _ in 0..20 {
             let batch = table.f_index_select(0, &Tensor::from_slice(&index))?;
@@ -1299,7 +1319,7 @@ pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64), LearnErro
         }
         torch = torch.min(clock.elapsed().as_secs_f64() * 50.0);
     }
-    Ok((rust, torch))
+    Ok((rust, split, torch))
 }
 
 /// sa_ppo's regulariser ε at `steps` (None for every other method).
@@ -1360,6 +1380,8 @@ pub(crate) fn torch_loss(
     })
 }
 
+/// Schulman's low-variance estimator of KL(old ‖ new), mean of (ρ − 1) − log ρ, and the
+/// fraction of samples with |ρ − 1| > clip, from the log-ratios log ρ.
 fn ratio_stats(log_ratios: &[f32], clip: f64) -> (f64, f64) {
     let n = log_ratios.len().max(1) as f64;
     let (mut kl, mut clipped) = (0.0, 0.0);

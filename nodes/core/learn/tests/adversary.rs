@@ -13,7 +13,7 @@ use radar_attacks::{Norm, Target};
 use radar_envs::controllers::LaneLinear;
 use radar_envs::lane::{LaneKeeping, LaneParams};
 use radar_envs::{Env, EnvKind, EnvRng};
-use radar_learn::config::{AdversaryConfig, AdversaryKind, Method, TrainConfig};
+use radar_learn::config::{AdversaryConfig, AdversaryKind, CostCritic, Method, TrainConfig};
 use radar_learn::{Adversary, EnvParams, Trainer, train_adversary_with};
 use radar_policy_runtime::safetensors_bytes;
 use rand::{Rng, SeedableRng};
@@ -249,6 +249,31 @@ fn the_adversary_thread_does_not_change_the_result() {
     assert_eq!(one.0, two.0, "policy bytes differ");
     assert_eq!(one.1, two.1, "adversary bytes differ");
     assert_eq!(one.2, two.2, "adversary rewards differ");
+}
+
+/// Without an adversary beside it, the victim's update splits each gradient step over two
+/// threads (the policy half and the value half): the same bytes as on one thread, with a cost
+/// head on the value trunk (ppo_lag) and with a cost net of its own (cost_critic: separate).
+#[test]
+fn the_gradient_split_over_two_threads_does_not_change_the_result() {
+    for separate in [false, true] {
+        let mut cfg = small(Method::PpoLag, 2 * 512);
+        if separate {
+            cfg.cost_critic = CostCritic::Separate;
+        }
+        let run = |threads: usize| {
+            let mut t =
+                Trainer::new(cfg.clone(), EnvParams::defaults(EnvKind::LaneKeeping), 2).unwrap();
+            t.set_learner_threads(threads);
+            let mut losses = Vec::new();
+            while !t.done() {
+                let u = t.update().unwrap();
+                losses.push([u.policy_loss, u.value_loss, u.cost_value_loss].map(f64::to_bits));
+            }
+            (weights(&t), losses)
+        };
+        assert_eq!(run(1), run(2), "cost critic separate: {separate}");
+    }
 }
 
 /// Resume exactness with the adversary in the checkpoint; L = 3 does not divide the rollout,
