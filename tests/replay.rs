@@ -256,7 +256,14 @@ fn record_stops_on_sigterm_and_on_duration_with_a_finished_bag() {
     .stderr(std::process::Stdio::null())
     .spawn()
     .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // TERM once the recorder has started (its signal handling is up before it creates the bag;
+    // on a loaded machine start-up alone can take longer than a fixed sleep), then a moment.
+    let started = std::time::Instant::now();
+    while !some.exists() && started.elapsed() < std::time::Duration::from_secs(60) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(some.exists(), "the recorder created no bag in 60 s");
+    std::thread::sleep(std::time::Duration::from_millis(500));
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
