@@ -40,8 +40,8 @@
       n_adv: 2               # adversary PPO phases per policy update (N_adv)
       epochs: 10             # epochs per adversary phase (Table 2: the policy's; N_adv x epochs passes per update)
       minibatch: 64          # adversary minibatch, in decisions (Table 2; lstm: whole chunks of seq_len)
-      init_log_std: -0.5     # initial log std, in units of epsilon
-      mean_scale: 1.0        # mean = mean_scale * tanh(.), in units of epsilon (1: SPEC's tanh mean scaled to the bound)
+      init_log_std: 0.0      # initial log std, in units of epsilon (std = epsilon at the start)
+      mean_scale: 1.25       # mean = mean_scale * tanh(.), in units of epsilon (1: SPEC's tanh mean scaled to the bound; 1.25 lets it sit on the bound, README)
       critic: separate       # separate (a tanh MLP critic of its own, paper 4.3) | shared (a value head on the LSTM)
       value_norm: true       # standardise the critic's targets by the running return mean and std
       warmup: 0.0            # pgd_at, radar_step: the pgd attack's bound ramps from 0 to epsilon over this fraction of total_steps

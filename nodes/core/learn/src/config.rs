@@ -236,12 +236,14 @@ pub struct AdversaryConfig {
     /// Adversary minibatch, in decisions (one decision = one sample, as for the policy; lstm:
     /// rounded to whole chunks of `seq_len`). Default 64 (Table 2).
     pub minibatch: usize,
-    /// Initial log std of the adversary, in units of ε.
+    /// Initial log std of the adversary, in units of ε. Default 0 (std = ε at the start; with
+    /// −0.5 the std shrank before the readings that move the victim little had their means off
+    /// 0: README, the learned adversary's settings).
     pub init_log_std: f64,
     /// The mean head's range in units of ε: mean = `mean_scale`·tanh(·). 1 is SPEC §2's
     /// "tanh mean scaled to the bound", which a deterministic mean only approaches; above 1
     /// the mean can sit on the bound (the projection clips it), as a constant attack at the
-    /// bound does.
+    /// bound does. Default 1.25, a measured deviation (README).
     pub mean_scale: f64,
     /// The adversary's critic: `separate` (a `layers`×`hidden` tanh MLP of its own on the
     /// adversary's input, as the paper's §4.3) or `shared` (a value head on the LSTM trunk;
@@ -278,8 +280,8 @@ impl Default for AdversaryConfig {
             n_adv: 2,
             epochs: 10,
             minibatch: 64,
-            init_log_std: -0.5,
-            mean_scale: 1.0,
+            init_log_std: 0.0,
+            mean_scale: 1.25,
             critic: AdversaryCritic::Separate,
             value_norm: true,
             warmup: 0.0,
