@@ -117,6 +117,15 @@ pub(crate) struct Minibatch<'a> {
     pub(crate) index: &'a [i64],
 }
 
+impl Minibatch<'_> {
+    /// The `i`-th sample's row of the table.
+    #[inline(always)]
+    fn row(&self, i: usize, lay: &Layout) -> &[f32] {
+        let width = lay.obs_dim + lay.act_dim + 4;
+        &self.rows[self.index[i] as usize * width..][..width]
+    }
+}
+
 pub(crate) use crate::kernels::LossConsts;
 
 /// The loss terms of one minibatch (what the libtorch path reports).
@@ -332,6 +341,22 @@ impl Side {
         }
     }
 
+    /// The trunk `layers` and the output layer `head` over the minibatch's observations: the
+    /// trunk's activations kept in `acts`, the output in `out`.
+    #[inline(always)]
+    fn forward(
+        &mut self,
+        layers: &[Dense],
+        head: &Dense,
+        activation: Activation,
+        p: &[f32],
+        obs: &[f32],
+        n: usize,
+    ) {
+        let top = tower_forward(&mut self.acts, layers, activation, p, obs, n, &mut self.wt);
+        head_forward(top, head, p, n, &mut self.wt, &mut self.out);
+    }
+
     /// The policy half: the mean, the clipped surrogate's sum over the minibatch, and its
     /// gradient (with the entropy bonus's) with respect to the policy MLP and the log-std.
     #[inline(always)]
@@ -345,19 +370,9 @@ impl Side {
         grad: &mut [f32],
     ) -> f32 {
         let (od, ad) = (lay.obs_dim, lay.act_dim);
-        let width = od + ad + 4;
         let n = mb.index.len();
-        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
-        let top = tower_forward(
-            &mut self.acts,
-            &lay.pi,
-            lay.activation,
-            p,
-            obs,
-            n,
-            &mut self.wt,
-        );
-        head_forward(top, &lay.mean, p, n, &mut self.wt, &mut self.out);
+        let row = |i: usize| mb.row(i, lay);
+        self.forward(&lay.pi, &lay.mean, lay.activation, p, obs, n);
 
         let nf = n as f32;
         let log_std = &p[lay.log_std.clone()];
@@ -428,19 +443,10 @@ impl Side {
         grad: &mut [f32],
     ) -> (f32, f32) {
         let (od, ad) = (lay.obs_dim, lay.act_dim);
-        let width = od + ad + 4;
         let n = mb.index.len();
-        let row = |i: usize| &mb.rows[mb.index[i] as usize * width..][..width];
-        let v_top = tower_forward(
-            &mut self.acts,
-            &lay.v,
-            lay.activation,
-            p,
-            obs,
-            n,
-            &mut self.wt,
-        );
-        head_forward(v_top, &lay.v_out, p, n, &mut self.wt, &mut self.out);
+        let row = |i: usize| mb.row(i, lay);
+        self.forward(&lay.v, &lay.v_out, lay.activation, p, obs, n);
+        let v_top = self.acts.last().map_or(obs, Vec::as_slice);
         match &lay.cost {
             CostLayout::None => {}
             CostLayout::Head(out) => head_forward(v_top, out, p, n, &mut self.wt, &mut self.cost),
