@@ -12,8 +12,20 @@ fn git(args: &[&str]) -> Option<String> {
 }
 
 fn main() {
-    println!("cargo:rerun-if-changed=../../.git/HEAD");
-    println!("cargo:rerun-if-changed=../../.git/index");
+    // A commit moves HEAD or a branch ref; a dirty tree shows as a changed tracked file. Not
+    // `.git/index`: read-only git commands (`git status`) rewrite it, and a rebuild mid-test
+    // would relink the binary under the tests running it.
+    for path in [".git/HEAD", ".git/refs/heads", ".git/packed-refs"]
+        .into_iter()
+        .chain(["Cargo.toml", "Cargo.lock", "src", "nodes", "msgs", "params"])
+    {
+        // Only paths that exist: cargo reruns a build script on every build while one of its
+        // paths is missing (`.git/packed-refs` often is), and that relink would do the same.
+        let rel = format!("../../{path}");
+        if std::path::Path::new(&rel).exists() {
+            println!("cargo:rerun-if-changed={rel}");
+        }
+    }
     let commit = git(&["rev-parse", "--short=12", "HEAD"]).unwrap_or_else(|| "unknown".into());
     let dirty =
         git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
