@@ -177,19 +177,31 @@ fn bad_arguments_are_clear_errors() {
     assert_clean_failure(&o, 1, "has no plan");
 }
 
-/// The smoke profile end to end, run as two parts into one directory (`--part 1/2`, then
-/// `2/2`): every method on both benchmarks, every attack, the sweeps and ablations, and a
-/// report with every table and figure — and no failed run.
+fn archive_runs(args: &[&str]) -> std::process::Output {
+    Command::new("python3")
+        .arg(common::repo("scripts/lib/archive_runs.py"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The smoke profile end to end, run as two parts on two "machines" that share no disk
+/// (`--part 1/2` into one directory, its finished runs carried over in an archive by
+/// scripts/lib/archive_runs.py, as `scripts/reproduce --archive` does, then `2/2` into
+/// another): every method on both benchmarks, every attack, the sweeps and ablations, and a
+/// report with every table and figure over both parts — and no failed run.
 #[test]
 fn smoke_profile_runs_end_to_end() {
+    let first_dir = fresh("repro-smoke-1");
     let dir = fresh("repro-smoke");
-    let part = |k: &str| {
+    let archives = fresh("repro-smoke-archives");
+    let part = |d: &std::path::Path, k: &str| {
         radar(&[
             "reproduce",
             "--profile",
             "smoke",
             "--out",
-            dir.to_str().unwrap(),
+            d.to_str().unwrap(),
             "--jobs",
             "2",
             "--quiet",
@@ -197,18 +209,63 @@ fn smoke_profile_runs_end_to_end() {
             k,
         ])
     };
-    let o = part("1/2");
+    let o = part(&first_dir, "1/2");
     assert!(o.status.success(), "stderr: {}", stderr(&o));
     let said = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(said.contains("in part 1/2"), "{said}");
-    let train_ids = read(&dir.join("ids-train.txt"));
-    let done = |id: &str| dir.join("runs").join(id).join("log.txt").exists();
-    let first: Vec<&str> = train_ids.lines().filter(|id| done(id)).collect();
+    let train_ids = read(&first_dir.join("ids-train.txt"));
+    let ran_in = |d: &std::path::Path, id: &str| d.join("runs").join(id).join("log.txt").exists();
+    let first: Vec<&str> = train_ids
+        .lines()
+        .filter(|id| ran_in(&first_dir, id))
+        .collect();
     assert!(
         !first.is_empty() && first.len() < train_ids.lines().count(),
         "part 1 trained {first:?}"
     );
-    let o = part("2/2");
+    let pack = |name: &str| {
+        archive_runs(&[
+            "pack",
+            first_dir.to_str().unwrap(),
+            archives.to_str().unwrap(),
+            name,
+        ])
+    };
+    let o = pack("part-1-of-2");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let archive = archives.join("part-1-of-2.tar.gz");
+    let bytes = std::fs::read(&archive).unwrap();
+    // Nothing new: no second archive; the same runs give the same bytes.
+    let o = pack("again");
+    assert!(o.status.success() && !archives.join("again.tar.gz").exists());
+    std::fs::remove_dir_all(&archives).unwrap();
+    let o = pack("part-1-of-2");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&archive).unwrap(),
+        bytes,
+        "deterministic archive"
+    );
+    let o = archive_runs(&["unpack", archives.to_str().unwrap(), dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for id in &first {
+        let rd = dir.join("runs").join(id);
+        assert!(
+            rd.join("done.json").exists() && rd.join("training.csv").exists(),
+            "{id}"
+        );
+        assert!(
+            !rd.join("checkpoint").exists() && !rd.join("log.txt").exists(),
+            "{id}"
+        );
+        let plain = matches!(id.split('/').nth(2), Some("ppo" | "radar"));
+        assert_eq!(
+            rd.join("policy.json").exists(),
+            plain,
+            "{id}: policy carried"
+        );
+    }
+    let o = part(&dir, "2/2");
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
     assert!(
         o.status.success(),
@@ -274,15 +331,40 @@ fn smoke_profile_runs_end_to_end() {
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(
-        train_ids.lines().all(done),
-        "the two parts trained every policy"
-    );
-    let log = read(&dir.join("runs").join(TRAIN).join("log.txt"));
+    for id in train_ids.lines() {
+        let carried = first.contains(&id);
+        assert!(
+            dir.join("runs").join(id).join("done.json").exists(),
+            "{id}: the two parts trained every policy"
+        );
+        assert_eq!(
+            ran_in(&dir, id),
+            !carried,
+            "{id}: run here only if not carried"
+        );
+    }
+    let second = train_ids.lines().find(|id| !first.contains(id)).unwrap();
+    let log = read(&dir.join("runs").join(second).join("log.txt"));
     assert_eq!(
         log.matches("$ radar").count(),
         1,
         "nothing was redone: {log}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
+    // A member outside runs/ is refused, and nothing is unpacked from it.
+    let evil = fresh("repro-smoke-evil");
+    std::fs::create_dir_all(&evil).unwrap();
+    let status = Command::new("tar")
+        .args(["-czf", evil.join("x.tar.gz").to_str().unwrap(), "-C"])
+        .arg(&dir)
+        .arg("plan.json")
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let target = fresh("repro-smoke-evil-out");
+    let o = archive_runs(&["unpack", evil.to_str().unwrap(), target.to_str().unwrap()]);
+    assert_clean_failure(&o, 1, "is not a run file; refused");
+    assert!(!target.exists());
+    for d in [&first_dir, &dir, &archives, &evil] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }
