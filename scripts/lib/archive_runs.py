@@ -7,9 +7,10 @@ calls it).
 
 pack: writes ARCHIVES/NAME.tar.gz with the records of every run of OUT that has finished
 (done.json or failed.json) and is in no archive of ARCHIVES yet: its status record, eval.json,
-summary.json, training.csv and trace.csv, and for the training runs of the plain `ppo` and
-`radar` variants their frozen policy (policy.json and its weights), which the standard
-profile's best-seed copy needs. Checkpoints, saved adversaries and logs stay behind. Nothing is
+summary.json, training.csv and trace.csv, and the frozen policy (policy.json and its weights)
+of the training runs of the plain `ppo` and `radar` variants, which the standard profile's
+best-seed copy needs, and of every training run with an evaluation still to run (a part
+stopped half-way continues elsewhere). Checkpoints, saved adversaries and logs stay behind. Nothing is
 written when there is nothing new; an existing NAME is never replaced.
 
 unpack: copies every archived run into OUT that OUT has no status record of (a run finished or
@@ -60,10 +61,27 @@ def finished_runs(out: Path) -> list:
     return runs
 
 
-def carries_policy(run_dir: str) -> bool:
-    """Whether a run directory is a training run of a plain ppo or radar variant."""
+def carries_policy(run_dir: str, awaited: set) -> bool:
+    """Whether a run directory is a training run of a plain ppo or radar variant, or one that
+    an unfinished run depends on (`awaited`)."""
     parts = PurePosixPath(run_dir).parts
-    return len(parts) == 5 and parts[1] == "train" and parts[3] in POLICY_METHODS
+    plain = len(parts) == 5 and parts[1] == "train" and parts[3] in POLICY_METHODS
+    return plain or run_dir in awaited
+
+
+def awaited_runs(out: Path, finished: set) -> set:
+    """Run directories that a run of the plan which has not finished depends on."""
+    plan_path = out / "plan.json"
+    try:
+        runs = json.loads(plan_path.read_text())["runs"]
+        return {
+            f"runs/{dep}"
+            for r in runs
+            if f"runs/{r['id']}" not in finished
+            for dep in r.get("deps", [])
+        }
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"{plan_path}: not a radar reproduce plan: {e}")
 
 
 def pack(out: Path, archives: Path, name: str) -> int:
@@ -75,13 +93,15 @@ def pack(out: Path, archives: Path, name: str) -> int:
         print(f"{dest}: exists; archives are never replaced (pick another name)", file=sys.stderr)
         return 1
     held = archived_runs(archives) if archives.is_dir() else set()
-    new = [(d, r) for d, r in finished_runs(out) if d not in held]
+    finished = finished_runs(out)
+    awaited = awaited_runs(out, {d for d, _ in finished})
+    new = [(d, r) for d, r in finished if d not in held]
     if not new:
         print(f"{out}: no finished run outside the archives of {archives}; nothing packed")
         return 0
     files = []
     for run_dir, _ in new:
-        names = RECORDS + RESULTS + (POLICY_FILES if carries_policy(run_dir) else ())
+        names = RECORDS + RESULTS + (POLICY_FILES if carries_policy(run_dir, awaited) else ())
         files += [f"{run_dir}/{n}" for n in names if (out / run_dir / n).is_file()]
     archives.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
