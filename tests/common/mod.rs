@@ -120,35 +120,12 @@ pub fn train_tiny_policy(name: &str, seed: &str) -> PathBuf {
     run
 }
 
-/// Prefixes of the environment variables cargo sets for a test process (not for a build).
-const TEST_CARGO_VARS: [&str; 7] = [
-    "CARGO_MANIFEST_",
-    "CARGO_PKG_",
-    "CARGO_CRATE_",
-    "CARGO_BIN_",
-    "CARGO_PRIMARY_PACKAGE",
-    "CARGO_TARGET_TMPDIR",
-    "CARGO_RUSTC_CURRENT_DIR",
-];
-
 /// Builds the five node binaries next to the `radar` binary (for `radar launch`); returns
 /// their directory.
 pub fn build_node_binaries() -> String {
-    // The whole workspace, all targets: the selection (and so the features) the test build
-    // used, so only the node executables themselves are built; `-p` selections resolve other
-    // features and rebuild most dependencies.
-    // Without the variables cargo sets for a test process: a build script that watches one
-    // (ring's watches CARGO_MANIFEST_DIR) would see it change, rebuild its crate and
-    // everything above it, and relink `radar` under the tests running it.
-    let mut cmd = Command::new(env!("CARGO"));
-    for (key, _) in std::env::vars_os() {
-        let k = key.to_string_lossy();
-        if TEST_CARGO_VARS.iter().any(|p| k.starts_with(p)) {
-            cmd.env_remove(&key);
-        }
-    }
-    let built = cmd
-        .args(["build", "--quiet", "--workspace", "--all-targets"])
+    // Through the shared helper: without the variables cargo sets for this test process,
+    // which would otherwise rebuild the workspace under running tests (see its docs).
+    let built = radar_test_support::workspace_build(env!("CARGO"), &[])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .unwrap();

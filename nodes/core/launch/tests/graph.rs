@@ -40,34 +40,12 @@ fn bin_dir() -> PathBuf {
                 .expect("target/<profile>")
                 .to_path_buf();
             let release = dir.file_name().is_some_and(|n| n == "release");
-            // The whole workspace, all targets: the selection (and so the features) of the test
-            // build, so only the node executables are built (`-p` selections resolve other
-            // features and rebuild most dependencies).
-            let mut cmd = std::process::Command::new(env!("CARGO"));
-            // Without the variables cargo sets for a test process (CARGO_MANIFEST_DIR, ...): a
-            // build script watching one (ring's does) would rebuild the workspace and relink
-            // the binaries under other tests running them.
-            for (key, _) in std::env::vars_os() {
-                let k = key.to_string_lossy();
-                if [
-                    "CARGO_MANIFEST_",
-                    "CARGO_PKG_",
-                    "CARGO_CRATE_",
-                    "CARGO_BIN_",
-                    "CARGO_PRIMARY_PACKAGE",
-                    "CARGO_TARGET_TMPDIR",
-                    "CARGO_RUSTC_CURRENT_DIR",
-                ]
-                .iter()
-                .any(|p| k.starts_with(p))
-                {
-                    cmd.env_remove(&key);
-                }
-            }
-            cmd.args(["build", "-q", "--workspace", "--all-targets"]);
-            if release {
-                cmd.arg("--release");
-            }
+            // The whole workspace, all targets, without the variables cargo sets for this test
+            // process (see the helper's docs).
+            let mut cmd = radar_test_support::workspace_build(
+                env!("CARGO"),
+                if release { &["--release"] } else { &[] },
+            );
             let st = cmd.status().expect("cargo runs");
             assert!(st.success(), "building the node binaries failed");
             dir
