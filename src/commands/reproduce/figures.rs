@@ -55,6 +55,46 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// An axis tick as a reader writes it: no trailing zeros ("200", "0.5", "0.025", "-1.5"), and
+/// whole thousands from 10 000 up in k ("50 k", "400 k": training steps).
+fn tick(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let r = v.round();
+    if r.abs() >= 10_000.0 && (v - r).abs() < 1e-9 * v.abs() && r % 1000.0 == 0.0 {
+        return format!("{} k", r / 1000.0);
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
+/// The corner of the plot where the legend hides the fewest points: the one whose box (the
+/// outer 35 % of the width, 45 % of the height) holds the fewest (lower left on ties).
+fn legend_corner(series: &[Series], xs: (f64, f64), ys: (f64, f64)) -> SeriesLabelPosition {
+    let mut counts = [0usize; 4];
+    for p in series.iter().flat_map(|s| s.points.iter()) {
+        let u = (p.0 - xs.0) / (xs.1 - xs.0);
+        let v = (p.1 - ys.0) / (ys.1 - ys.0);
+        let (left, right, low, high) = (u <= 0.35, u >= 0.65, v <= 0.45, v >= 0.55);
+        for (k, inside) in [left && low, right && low, left && high, right && high]
+            .into_iter()
+            .enumerate()
+        {
+            counts[k] += usize::from(inside);
+        }
+    }
+    let best = (0..4).min_by_key(|&k| (counts[k], k)).unwrap_or(0);
+    [
+        SeriesLabelPosition::LowerLeft,
+        SeriesLabelPosition::LowerRight,
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::UpperRight,
+    ][best]
+        .clone()
+}
+
 fn tmp_path(path: &Path) -> std::path::PathBuf {
     let name = path
         .file_name()
@@ -101,6 +141,8 @@ pub fn xy_chart(
             .x_desc(x_label)
             .y_desc(y_label)
             .label_style(("sans-serif", 15))
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .draw()
             .map_err(|e| err(&e))?;
         for (k, s) in series.iter().enumerate() {
@@ -121,18 +163,25 @@ pub fn xy_chart(
                 .map_err(|e| err(&e))?;
             // Markers for sparse series only; a long trace reads better as a plain line.
             let marker = if lines && pts.len() > 60 { 0 } else { 4 };
-            chart
+            let drawn = chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, marker, color.filled())))
                 .map_err(|e| err(&e))?
-                .label(s.name.as_str())
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+                .label(s.name.as_str());
+            // A line series' key is a short line; a scatter's, its marker.
+            if lines {
+                drawn.legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            } else {
+                drawn.legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
         }
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 15))
-            .position(SeriesLabelPosition::LowerLeft)
+            .position(legend_corner(series, (x0, x1), (y0, y1)))
             .draw()
             .map_err(|e| err(&e))?;
         root.present().map_err(|e| err(&e))?;
@@ -143,6 +192,51 @@ pub fn xy_chart(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ticks_read_as_written_by_hand() {
+        for (v, t) in [
+            (0.0, "0"),
+            (-0.0, "0"),
+            (200.0, "200"),
+            (-150.0, "-150"),
+            (0.5, "0.5"),
+            (0.025, "0.025"),
+            (50_000.0, "50 k"),
+            (400_000.0, "400 k"),
+            (2_000_000.0, "2000 k"),
+            (12_345.0, "12345"),
+            (0.000_01, "0"),
+        ] {
+            assert_eq!(tick(v), t, "{v}");
+        }
+    }
+
+    #[test]
+    fn the_legend_goes_where_the_curves_are_not() {
+        let rising = Series {
+            name: "a".into(),
+            points: (0..=10)
+                .map(|i| (f64::from(i), f64::from(i), 0.0))
+                .collect(),
+        };
+        // A rising diagonal leaves the lower right and the upper left empty: lower right
+        // comes first among the two.
+        assert!(matches!(
+            legend_corner(&[rising], (0.0, 10.0), (0.0, 10.0)),
+            SeriesLabelPosition::LowerRight
+        ));
+        let falling = Series {
+            name: "b".into(),
+            points: (0..=10)
+                .map(|i| (f64::from(i), f64::from(10 - i), 0.0))
+                .collect(),
+        };
+        assert!(matches!(
+            legend_corner(&[falling], (0.0, 10.0), (0.0, 10.0)),
+            SeriesLabelPosition::LowerLeft
+        ));
+    }
 
     #[test]
     fn writes_a_png() {

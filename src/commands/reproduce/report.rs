@@ -1001,6 +1001,23 @@ const LEARNING_CURVES: [(&str, &str, &str); 4] = [
 /// Points `(training step, mean, 0)` of a learning curve.
 type Curve = Vec<(f64, f64, f64)>;
 
+/// Updates a learning curve's trailing mean spans in Figure A.1: one update's training-rollout
+/// figures swing by tens of return units from the next, and nine methods' raw curves drawn
+/// over each other are unreadable.
+const CURVE_SMOOTHING: usize = 10;
+
+/// The trailing mean of `curve` over `window` points (over the points so far at the start).
+fn smoothed(curve: &[(f64, f64, f64)], window: usize) -> Curve {
+    let w = window.max(1);
+    (0..curve.len())
+        .map(|i| {
+            let span = &curve[(i + 1).saturating_sub(w)..=i];
+            let mean = span.iter().map(|p| p.1).sum::<f64>() / span.len() as f64;
+            (curve[i].0, mean, 0.0)
+        })
+        .collect()
+}
+
 /// One method's curve of `column`: the mean over the seeds whose training run is done, at each
 /// training step (every seed of a method updates at the same steps), NaN cells left out; `None`
 /// when no seed has a finite value or, for the adversary and β columns, when every value is 0
@@ -1050,10 +1067,11 @@ fn learning_curves(dir: &Path, res: &Results) -> FigureSection {
                 match mean_curve(dir, res, env, m, column) {
                     Ok(Some((points, seeds))) => {
                         records.push(json!({"env": env, "method": m, "column": column,
-                            "seeds": seeds, "updates": points.len()}));
+                            "seeds": seeds, "updates": points.len(),
+                            "trailing_mean_over_updates": CURVE_SMOOTHING}));
                         series.push(Series {
                             name: m.to_owned(),
-                            points,
+                            points: smoothed(&points, CURVE_SMOOTHING),
                         });
                     }
                     Ok(None) => {}
@@ -1080,14 +1098,16 @@ fn learning_curves(dir: &Path, res: &Results) -> FigureSection {
     FigureSection {
         key: "figureA1",
         title: "Figure A.1 — learning curves".into(),
-        intro: "Per update of every method's training run (`training.csv`), mean over the seeds \
-                at each training step: the victim's episode return on its training rollouts \
+        intro: format!(
+            "Per update of every method's training run (`training.csv`), mean over the seeds \
+                at each training step, drawn as the trailing mean of the last \
+                {CURVE_SMOOTHING} updates: the victim's episode return on its training rollouts \
                 (under its training adversary or attack; no point for an update in which no \
                 episode ended), its episode cost Ĵc (the mean over the episodes that ended, else \
                 the per-step cost rate × the horizon), the Lagrange multiplier β, and the \
                 adversary's mean reward per decision (−r + κc summed over its L steps; the \
                 paper's Figure A.1)."
-            .into(),
+        ),
         blocks,
         records,
     }
@@ -1234,6 +1254,29 @@ mod tests {
             res.strongest("lane_keeping", "ppo").expect("some").0,
             "es-L10"
         );
+    }
+
+    #[test]
+    fn a_curve_is_drawn_as_its_trailing_mean() {
+        let c = vec![
+            (1.0, 2.0, 0.0),
+            (2.0, 4.0, 0.0),
+            (3.0, 9.0, 0.0),
+            (4.0, 1.0, 0.0),
+        ];
+        assert_eq!(
+            smoothed(&c, 2),
+            vec![
+                (1.0, 2.0, 0.0),
+                (2.0, 3.0, 0.0),
+                (3.0, 6.5, 0.0),
+                (4.0, 5.0, 0.0)
+            ]
+        );
+        assert_eq!(smoothed(&c, 1), c);
+        assert_eq!(smoothed(&c, 0), c);
+        assert_eq!(smoothed(&c, 10)[3], (4.0, 4.0, 0.0));
+        assert!(smoothed(&[], 10).is_empty());
     }
 
     /// A learning curve is the mean over the seeds whose training is done, at each step, with
