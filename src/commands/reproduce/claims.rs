@@ -286,7 +286,8 @@ pub fn verdict(res: &Results<'_>) -> (String, Vec<Value>) {
     let mut md = format!(
         "## Verdict on the paper's claims\n\n{} claim tests measured, Holm-corrected over all of \
          them; effect = the difference named, with Welch's 95 % confidence interval and degrees \
-         of freedom over the seeds (n = {}).\n\n",
+         of freedom over the training seeds (n = {} planned; while the profile is unfinished a \
+         test uses the seeds done, marked `k/n seeds` in the tables above).\n\n",
         measured.len(),
         res.seeds().len()
     );
