@@ -442,7 +442,7 @@ fn realtime_run_completes() {
     );
     opts.realtime = true;
     opts.speedup = 20.0;
-    opts.domain_id = 67;
+    opts.domain_id = 80; // its own: 67 is the learned-adversary check's
     opts.bin_dir = Some(bin_dir());
     opts.timeout = Duration::from_secs(60);
     let got = launch(&opts).expect("graph run");
