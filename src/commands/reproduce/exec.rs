@@ -20,6 +20,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context as _, bail};
 use serde::{Deserialize, Serialize};
 
+use super::eta::Eta;
 use super::plan::{Plan, Run, Stage};
 use crate::commands::train::COMMIT;
 use crate::output::{write_atomic, write_json};
@@ -392,10 +393,16 @@ pub fn run_plan(
         state.insert(r.id.as_str(), status(dir, plan, r)?);
     }
     let total_cost: u64 = plan.runs.iter().map(|r| r.cost).sum::<u64>().max(1);
+    // The ETA learns from every finished run's wall time (restored ones included).
+    let mut eta = Eta::default();
+    for r in &plan.runs {
+        if let Some(Status::Done(rec)) = state.get(r.id.as_str()) {
+            eta.learn(r, rec);
+        }
+    }
     let mut running: Vec<(&Run, Child, Instant)> = Vec::new();
     let mut busy_until: BTreeMap<&str, Instant> = BTreeMap::new();
     let started = Instant::now();
-    let mut cost_done_now = 0u64;
     let mut last_print = Instant::now() - Duration::from_secs(60);
     loop {
         // Reap.
@@ -421,8 +428,8 @@ pub fn run_plan(
                     }
                 }
                 let s = status(dir, plan, run)?;
-                if matches!(s, Status::Done(_)) {
-                    cost_done_now += run.cost;
+                if let Status::Done(rec) = &s {
+                    eta.learn(run, rec);
                 }
                 state.insert(run.id.as_str(), s);
                 running.swap_remove(k);
@@ -487,32 +494,65 @@ pub fn run_plan(
             return Ok(counts);
         }
         if !quiet && last_print.elapsed() >= Duration::from_secs(10) {
-            let cost_finished: u64 = plan
-                .runs
-                .iter()
-                .filter(|r| !matches!(state.get(r.id.as_str()), Some(Status::Pending)))
-                .map(|r| r.cost)
-                .sum();
             let elapsed = started.elapsed().as_secs_f64();
-            let eta = if cost_done_now > 0 {
-                let rate = cost_done_now as f64 / elapsed;
-                fmt_duration((total_cost - cost_finished.min(total_cost)) as f64 / rate)
-            } else {
-                "?".into()
-            };
+            let (pct, eta_text) = progress(plan, &state, &running, &eta, jobs, total_cost);
             let names: Vec<&str> = running.iter().map(|(r, _, _)| r.id.as_str()).collect();
             eprintln!(
-                "[reproduce] {}/{} runs ({} failed), {:.0}% of the work, {} elapsed, ETA {eta}; running: {}",
+                "[reproduce] {}/{} runs ({} failed), {pct:.0}% of the work, {} elapsed, ETA {eta_text}; running: {}",
                 counts.done + counts.failed,
                 plan.runs.len(),
                 counts.failed,
-                100.0 * cost_finished as f64 / total_cost as f64,
                 fmt_duration(elapsed),
                 names.join(", ")
             );
             last_print = Instant::now();
         }
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The share of the work finished (percent) and the ETA, from the wall times of the runs
+/// finished so far ([`Eta`]); before any has finished, the plan's cost estimate and `?`.
+fn progress(
+    plan: &Plan,
+    state: &BTreeMap<&str, Status>,
+    running: &[(&Run, Child, Instant)],
+    eta: &Eta,
+    jobs: usize,
+    total_cost: u64,
+) -> (f64, String) {
+    let ran: Vec<(&Run, f64)> = running
+        .iter()
+        .map(|(r, _, t0)| (*r, t0.elapsed().as_secs_f64()))
+        .collect();
+    let pending: Vec<&Run> = plan
+        .runs
+        .iter()
+        .filter(|r| matches!(state.get(r.id.as_str()), Some(Status::Pending)))
+        .filter(|r| !ran.iter().any(|(x, _)| x.id == r.id))
+        .collect();
+    let finished = || {
+        plan.runs
+            .iter()
+            .filter(|r| !matches!(state.get(r.id.as_str()), Some(Status::Pending)))
+    };
+    let done_s: Option<f64> = finished().map(|r| eta.expect(r)).sum();
+    let left = eta.remaining(&pending, &ran, jobs);
+    match (done_s, left) {
+        (Some(done), Some(left)) => {
+            // The work left in run-seconds, not divided among the jobs.
+            let left_work = left * jobs.max(1) as f64;
+            let pct = if done + left_work > 0.0 {
+                100.0 * done / (done + left_work)
+            } else {
+                100.0
+            };
+            (pct, fmt_duration(left))
+        }
+        _ => {
+            let cost_finished: u64 = finished().map(|r| r.cost).sum();
+            (100.0 * cost_finished as f64 / total_cost as f64, "?".into())
+        }
     }
 }
 

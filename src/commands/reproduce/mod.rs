@@ -5,6 +5,7 @@
 
 mod aggregate;
 mod claims;
+mod eta;
 mod exec;
 pub(crate) mod figures;
 mod plan;
