@@ -375,11 +375,13 @@ pub struct Counts {
 const LEARNER_THREADS: &str = "RADAR_LEARNER_THREADS";
 
 /// Runs every pending entry of the plan in `dir` with `jobs` parallel `run-one` processes, in
-/// dependency order, printing progress and ETA to stderr (unless `quiet`). Returns the final
-/// counts; stops early (without recording anything for the runs in flight) on Ctrl-C.
+/// dependency order, printing progress and ETA to stderr (unless `quiet`); the ETA learns from
+/// the finished runs of `whole` (the profile's plan, of which `plan` may be one part). Returns
+/// the final counts; stops early (without recording anything for the runs in flight) on Ctrl-C.
 pub fn run_plan(
     dir: &Path,
     plan: &Plan,
+    whole: &Plan,
     jobs: usize,
     quiet: bool,
     interrupted: &AtomicBool,
@@ -393,11 +395,12 @@ pub fn run_plan(
         state.insert(r.id.as_str(), status(dir, plan, r)?);
     }
     let total_cost: u64 = plan.runs.iter().map(|r| r.cost).sum::<u64>().max(1);
-    // The ETA learns from every finished run's wall time (restored ones included).
+    // The ETA learns from every finished run's wall time in the directory (other parts' and
+    // restored ones included).
     let mut eta = Eta::default();
-    for r in &plan.runs {
-        if let Some(Status::Done(rec)) = state.get(r.id.as_str()) {
-            eta.learn(r, rec);
+    for r in &whole.runs {
+        if let Status::Done(rec) = status(dir, whole, r)? {
+            eta.learn(r, &rec);
         }
     }
     let mut running: Vec<(&Run, Child, Instant)> = Vec::new();
@@ -495,7 +498,12 @@ pub fn run_plan(
         }
         if !quiet && last_print.elapsed() >= Duration::from_secs(10) {
             let elapsed = started.elapsed().as_secs_f64();
-            let (pct, eta_text) = progress(plan, &state, &running, &eta, jobs, total_cost);
+            let ran: Vec<(&Run, f64)> = running
+                .iter()
+                .map(|(r, _, t0)| (*r, t0.elapsed().as_secs_f64()))
+                .collect();
+            let (pct, left) = progress(plan, &state, &ran, &eta, jobs, total_cost);
+            let eta_text = left.map_or_else(|| "?".into(), fmt_duration);
             let names: Vec<&str> = running.iter().map(|(r, _, _)| r.id.as_str()).collect();
             eprintln!(
                 "[reproduce] {}/{} runs ({} failed), {pct:.0}% of the work, {} elapsed, ETA {eta_text}; running: {}",
@@ -512,19 +520,16 @@ pub fn run_plan(
 }
 
 /// The share of the work finished (percent) and the ETA, from the wall times of the runs
-/// finished so far ([`Eta`]); before any has finished, the plan's cost estimate and `?`.
+/// finished so far ([`Eta`]), with `ran` the runs in flight and the seconds each has run, as
+/// (percent, seconds left); before any has finished, the plan's cost estimate and no ETA.
 fn progress(
     plan: &Plan,
     state: &BTreeMap<&str, Status>,
-    running: &[(&Run, Child, Instant)],
+    ran: &[(&Run, f64)],
     eta: &Eta,
     jobs: usize,
     total_cost: u64,
-) -> (f64, String) {
-    let ran: Vec<(&Run, f64)> = running
-        .iter()
-        .map(|(r, _, t0)| (*r, t0.elapsed().as_secs_f64()))
-        .collect();
+) -> (f64, Option<f64>) {
     let pending: Vec<&Run> = plan
         .runs
         .iter()
@@ -536,8 +541,12 @@ fn progress(
             .iter()
             .filter(|r| !matches!(state.get(r.id.as_str()), Some(Status::Pending)))
     };
-    let done_s: Option<f64> = finished().map(|r| eta.expect(r)).sum();
-    let left = eta.remaining(&pending, &ran, jobs);
+    // `+ 0.0`: an empty sum is −0.0, which would print as "-0%".
+    let done_s: Option<f64> = finished()
+        .map(|r| eta.expect(r))
+        .sum::<Option<f64>>()
+        .map(|s| s + 0.0);
+    let left = eta.remaining(&pending, ran, jobs);
     match (done_s, left) {
         (Some(done), Some(left)) => {
             // The work left in run-seconds, not divided among the jobs.
@@ -547,11 +556,11 @@ fn progress(
             } else {
                 100.0
             };
-            (pct, fmt_duration(left))
+            (pct, Some(left))
         }
         _ => {
             let cost_finished: u64 = finished().map(|r| r.cost).sum();
-            (100.0 * cost_finished as f64 / total_cost as f64, "?".into())
+            (100.0 * cost_finished as f64 / total_cost as f64, None)
         }
     }
 }
@@ -584,6 +593,52 @@ mod tests {
         use std::os::unix::fs::PermissionsExt as _;
         std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).expect("chmod");
         (dir, plan, exe)
+    }
+
+    #[test]
+    fn progress_comes_from_measured_wall_times_once_a_run_has_finished() {
+        let plan = build(&super::super::plan::Profile::builtin(ProfileName::Smoke));
+        let total: u64 = plan.runs.iter().map(|r| r.cost).sum();
+        let mut state: BTreeMap<&str, Status> = plan
+            .runs
+            .iter()
+            .map(|r| (r.id.as_str(), Status::Pending))
+            .collect();
+        let mut eta = Eta::default();
+        let (pct, left) = progress(&plan, &state, &[], &eta, 2, total);
+        assert_eq!((pct, left), (0.0, None), "nothing measured yet");
+        // One training run measured: every run gets an expectation (the others by cost).
+        let train = plan.get(TRAIN).expect("planned");
+        let rec = RunRecord {
+            id: TRAIN.into(),
+            status: "done".into(),
+            reason: String::new(),
+            commands: train.commands.clone(),
+            commit: String::new(),
+            wall_s: 60.0,
+            finished_unix: 0,
+            resumed: false,
+        };
+        eta.learn(train, &rec);
+        let (pct0, before) = progress(&plan, &state, &[], &eta, 2, total);
+        // An empty sum is −0.0; the share must print as "0", not "-0".
+        assert_eq!(
+            format!("{pct0:.0}"),
+            "0",
+            "learned, none of this plan finished"
+        );
+        state.insert(TRAIN, Status::Done(rec));
+        let (pct, after) = progress(&plan, &state, &[], &eta, 2, total);
+        assert!(pct > 0.0 && pct < 100.0, "{pct}");
+        let (before, after) = (before.expect("eta"), after.expect("eta"));
+        assert!(
+            (before - after - 30.0).abs() < 1e-6,
+            "{before} - {after}: 60 s over 2 jobs"
+        );
+        // A run in flight counts only what it has left.
+        let other = plan.get("train/lane_keeping/radar/s1").expect("planned");
+        let (_, flying) = progress(&plan, &state, &[(other, 59.0)], &eta, 2, total);
+        assert!((after - flying.expect("eta") - 29.5).abs() < 1e-6);
     }
 
     const TRAIN: &str = "train/lane_keeping/ppo/s1";

@@ -163,13 +163,14 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<ExitCode> {
                     a.jobs
                 );
             }
-            let counts = exec::run_plan(dir, &todo, a.jobs, a.quiet, &flag)?;
+            let counts = exec::run_plan(dir, &todo, &p, a.jobs, a.quiet, &flag)?;
             if flag.load(std::sync::atomic::Ordering::SeqCst) {
                 eprintln!(
-                    "[reproduce] interrupted: rerun the same command to resume ({} of {} runs \
+                    "[reproduce] interrupted: rerun the same command to resume ({} of {} runs{} \
                      done)",
                     counts.done,
-                    p.runs.len()
+                    todo.runs.len(),
+                    a.part.map(|k| format!(" of part {k}")).unwrap_or_default()
                 );
                 return Ok(ExitCode::from(exec::EXIT_INTERRUPTED));
             }
