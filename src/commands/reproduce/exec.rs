@@ -390,18 +390,26 @@ pub fn run_plan(
     // Parallel runs already fill the cores: each run's trainer keeps to one thread (its
     // results do not depend on the count) unless the caller chose one.
     let one_learner_thread = jobs > 1 && std::env::var_os(LEARNER_THREADS).is_none();
-    let mut state: BTreeMap<&str, Status> = BTreeMap::new();
-    for r in &plan.runs {
-        state.insert(r.id.as_str(), status(dir, plan, r)?);
+    // Every run's status is read once: the ETA learns from every finished run's wall time in
+    // the directory (other parts' and restored ones included), and `plan`'s runs (a part is
+    // self-contained, so their statuses are the same in either plan) start from the same read.
+    let mut all: BTreeMap<&str, Status> = BTreeMap::new();
+    for r in &whole.runs {
+        all.insert(r.id.as_str(), status(dir, whole, r)?);
     }
-    let total_cost: u64 = plan.runs.iter().map(|r| r.cost).sum::<u64>().max(1);
-    // The ETA learns from every finished run's wall time in the directory (other parts' and
-    // restored ones included).
     let mut eta = Eta::default();
     for r in &whole.runs {
-        if let Status::Done(rec) = status(dir, whole, r)? {
-            eta.learn(r, &rec);
+        if let Some(Status::Done(rec)) = all.get(r.id.as_str()) {
+            eta.learn(r, rec);
         }
+    }
+    let mut state: BTreeMap<&str, Status> = BTreeMap::new();
+    for r in &plan.runs {
+        let s = match all.remove(r.id.as_str()) {
+            Some(s) => s,
+            None => status(dir, plan, r)?,
+        };
+        state.insert(r.id.as_str(), s);
     }
     let mut running: Vec<(&Run, Child, Instant)> = Vec::new();
     let mut busy_until: BTreeMap<&str, Instant> = BTreeMap::new();
@@ -502,7 +510,7 @@ pub fn run_plan(
                 .iter()
                 .map(|(r, _, t0)| (*r, t0.elapsed().as_secs_f64()))
                 .collect();
-            let (pct, left) = progress(plan, &state, &ran, &eta, jobs, total_cost);
+            let (pct, left) = progress(plan, &state, &ran, &eta, jobs);
             let eta_text = left.map_or_else(|| "?".into(), fmt_duration);
             let names: Vec<&str> = running.iter().map(|(r, _, _)| r.id.as_str()).collect();
             eprintln!(
@@ -528,7 +536,6 @@ fn progress(
     ran: &[(&Run, f64)],
     eta: &Eta,
     jobs: usize,
-    total_cost: u64,
 ) -> (f64, Option<f64>) {
     let pending: Vec<&Run> = plan
         .runs
@@ -559,6 +566,7 @@ fn progress(
             (pct, Some(left))
         }
         _ => {
+            let total_cost: u64 = plan.runs.iter().map(|r| r.cost).sum::<u64>().max(1);
             let cost_finished: u64 = finished().map(|r| r.cost).sum();
             (100.0 * cost_finished as f64 / total_cost as f64, None)
         }
@@ -598,14 +606,13 @@ mod tests {
     #[test]
     fn progress_comes_from_measured_wall_times_once_a_run_has_finished() {
         let plan = build(&super::super::plan::Profile::builtin(ProfileName::Smoke));
-        let total: u64 = plan.runs.iter().map(|r| r.cost).sum();
         let mut state: BTreeMap<&str, Status> = plan
             .runs
             .iter()
             .map(|r| (r.id.as_str(), Status::Pending))
             .collect();
         let mut eta = Eta::default();
-        let (pct, left) = progress(&plan, &state, &[], &eta, 2, total);
+        let (pct, left) = progress(&plan, &state, &[], &eta, 2);
         assert_eq!((pct, left), (0.0, None), "nothing measured yet");
         // One training run measured: every run gets an expectation (the others by cost).
         let train = plan.get(TRAIN).expect("planned");
@@ -620,7 +627,7 @@ mod tests {
             resumed: false,
         };
         eta.learn(train, &rec);
-        let (pct0, before) = progress(&plan, &state, &[], &eta, 2, total);
+        let (pct0, before) = progress(&plan, &state, &[], &eta, 2);
         // An empty sum is −0.0; the share must print as "0", not "-0".
         assert_eq!(
             format!("{pct0:.0}"),
@@ -628,7 +635,7 @@ mod tests {
             "learned, none of this plan finished"
         );
         state.insert(TRAIN, Status::Done(rec));
-        let (pct, after) = progress(&plan, &state, &[], &eta, 2, total);
+        let (pct, after) = progress(&plan, &state, &[], &eta, 2);
         assert!(pct > 0.0 && pct < 100.0, "{pct}");
         let (before, after) = (before.expect("eta"), after.expect("eta"));
         assert!(
@@ -637,7 +644,7 @@ mod tests {
         );
         // A run in flight counts only what it has left.
         let other = plan.get("train/lane_keeping/radar/s1").expect("planned");
-        let (_, flying) = progress(&plan, &state, &[(other, 59.0)], &eta, 2, total);
+        let (_, flying) = progress(&plan, &state, &[(other, 59.0)], &eta, 2);
         assert!((after - flying.expect("eta") - 29.5).abs() < 1e-6);
     }
 
