@@ -607,6 +607,82 @@ fn attack_train_then_eval_with_the_learned_adversary() {
     );
 }
 
+/// `--adversary-restarts K`: `radar attack train` keeps the strongest of K fresh adversaries and
+/// writes every restart's score to DIR/selection.json; `radar eval` records the same in its
+/// JSON; restarts of anything but a fresh learned adversary, or fewer than one, are errors.
+#[test]
+fn adversary_restarts_keep_the_strongest_and_say_which() {
+    let run = train_tiny_policy("victim-restarts", "1");
+    let r = run.to_str().unwrap();
+    let adv = tmp("adversary-restarts");
+    let _ = std::fs::remove_dir_all(&adv);
+    let tiny = ["--steps", "1024", "-p", "adversary.hidden=16"];
+    let mut args = vec![
+        "attack",
+        "train",
+        "--victim",
+        r,
+        "--adversary-restarts",
+        "2",
+    ];
+    args.extend(tiny);
+    args.extend(["--selection-episodes", "2", "--out", adv.to_str().unwrap()]);
+    let o = radar(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sel: serde_json::Value = read_json(adv.join("selection.json"));
+    let scores = sel["scores"].as_array().unwrap();
+    assert_eq!(scores.len(), 2, "{sel}");
+    assert_eq!(scores[0]["seed"], 1, "restart 0 is the seed itself: {sel}");
+    let kept = sel["kept"].as_u64().unwrap() as usize;
+    let mean = |i: usize| scores[i]["return_mean"].as_f64().unwrap();
+    assert!(mean(kept) <= mean(1 - kept), "kept the lower mean: {sel}");
+    assert!(stderr(&o).contains(&format!("kept restart {}/2", kept + 1)));
+
+    let json = tmp("eval-restarts.json");
+    let o = radar(&[
+        "eval",
+        "--policy",
+        r,
+        "--attack",
+        "mlp",
+        "--adversary-steps",
+        "1024",
+        "--adversary-restarts",
+        "2",
+        "--selection-episodes",
+        "1",
+        "--episodes",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = read_json(&json);
+    assert_eq!(
+        report["adversary_selection"]["scores"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
+
+    let eval = |attack: &str, k: &str| {
+        radar(&[
+            "eval",
+            "--policy",
+            r,
+            "--attack",
+            attack,
+            "--adversary-restarts",
+            k,
+        ])
+    };
+    assert_clean_failure(&eval("bias", "2"), 1, "--adversary-restarts 2");
+    let spec = format!("lstm:{}", adv.display());
+    assert_clean_failure(&eval(&spec, "3"), 1, "only a fresh learned adversary");
+    assert_clean_failure(&eval("lstm", "0"), 2, "--adversary-restarts");
+}
+
 /// `radar policy builtin` writes the built-in controllers as frozen policies that any tool
 /// takes: evaluated nominally they score what the controllers score (lane ≈ 199.5 of 200,
 /// grid ≈ 232 at zero cost), and an existing policy is never overwritten.

@@ -10,7 +10,7 @@ use radar_attacks::{AttackSpec, Norm, Summary, Target, default_epsilon, default_
 use radar_envs::EnvKind;
 use radar_envs::{Env as _, EnvParams};
 use radar_learn::config::{AdversaryKind, Method, TrainConfig};
-use radar_learn::{Adversary, train_adversary};
+use radar_learn::{Adversary, Selection, train_adversary_best_of};
 use radar_params::apply_overrides;
 use radar_policy_runtime::FrozenPolicy;
 
@@ -26,7 +26,8 @@ pub enum LearnedKind {
 #[derive(Debug, Subcommand)]
 pub enum AttackCommand {
     /// Train a fresh adversary from scratch against a frozen victim and save it
-    /// (DIR/adversary.json + DIR/adversary.safetensors).
+    /// (DIR/adversary.json + DIR/adversary.safetensors; with --adversary-restarts above 1
+    /// also DIR/selection.json: every restart's seed and score, and the one kept).
     Train(AttackTrainArgs),
 }
 
@@ -48,6 +49,31 @@ pub struct AttackArgs {
     pub corr_len: usize,
 }
 
+/// Restarts of a fresh learned adversary (`radar eval --attack lstm|mlp`, `radar attack train`).
+#[derive(Debug, Args, Clone, Copy)]
+pub struct RestartArgs {
+    /// Train this many fresh adversaries (restart k has the adversary seed plus k times a
+    /// fixed odd constant; the first is the seed itself) and keep the one the victim does worst
+    /// against, by mean return, on --selection-episodes episodes of the training distribution
+    /// (never the evaluation episodes). 1 (the protocol's): one adversary, nothing scored.
+    #[arg(long = "adversary-restarts", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub restarts: u32,
+    /// Episodes each restart is scored on (only with --adversary-restarts above 1).
+    #[arg(long, default_value_t = radar_learn::adversary::DEFAULT_SELECTION_EPISODES as u32,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub selection_episodes: u32,
+}
+
+impl Default for RestartArgs {
+    fn default() -> Self {
+        RestartArgs {
+            restarts: 1,
+            selection_episodes: radar_learn::adversary::DEFAULT_SELECTION_EPISODES as u32,
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct AttackTrainArgs {
     /// The frozen victim (policy.json or its directory).
@@ -64,6 +90,8 @@ pub struct AttackTrainArgs {
     seed: u64,
     #[command(flatten)]
     adversary: AttackArgs,
+    #[command(flatten)]
+    restarts: RestartArgs,
     /// Override a training parameter, e.g. `-p adversary.kappa=0` or `-p adversary.lr=1e-4`.
     #[arg(short = 'p', value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -159,25 +187,62 @@ pub fn adversary_config(
     Ok(apply_overrides(&cfg, overrides)?)
 }
 
-/// Trains a fresh adversary against `victim` (progress on stderr).
+/// Trains a fresh adversary against `victim`, the strongest of `restarts` when there are
+/// several (progress on stderr); returns it with how it was chosen.
 pub fn train_fresh(
     victim: &FrozenPolicy,
     params: &EnvParams,
     cfg: &TrainConfig,
     steps: u64,
     seed: u64,
-) -> anyhow::Result<Adversary> {
-    eprintln!(
-        "training a fresh {} adversary against the victim for {steps} steps (seed {seed})…",
-        cfg.adversary.kind
-    );
+    restarts: RestartArgs,
+) -> anyhow::Result<(Adversary, Selection)> {
+    let k = restarts.restarts as usize;
+    if k == 1 {
+        eprintln!(
+            "training a fresh {} adversary against the victim for {steps} steps (seed {seed})…",
+            cfg.adversary.kind
+        );
+    } else {
+        eprintln!(
+            "training {k} fresh {} adversaries against the victim for {steps} steps each (seed {seed} and {} derived), keeping the strongest on {} training episodes…",
+            cfg.adversary.kind,
+            k - 1,
+            restarts.selection_episodes
+        );
+    }
     let started = std::time::Instant::now();
-    let adv = train_adversary(victim, params, cfg, steps, seed)?;
+    let (adv, selection) = train_adversary_best_of(
+        victim,
+        params,
+        cfg,
+        steps,
+        seed,
+        k,
+        restarts.selection_episodes as usize,
+        |i, s| {
+            eprintln!(
+                "  restart {}/{k} (seed {}): victim's return {:.3} mean, {:.3} worst, {:.1} s so far",
+                i + 1,
+                s.seed,
+                s.return_mean,
+                s.return_min,
+                started.elapsed().as_secs_f64()
+            );
+        },
+    )?;
+    if let Some(best) = selection.scores.get(selection.kept) {
+        eprintln!(
+            "kept restart {}/{k} (seed {})",
+            selection.kept + 1,
+            best.seed
+        );
+    }
     eprintln!(
         "adversary trained in {:.1} s",
         started.elapsed().as_secs_f64()
     );
-    Ok(adv)
+    Ok((adv, selection))
 }
 
 pub fn run(cmd: AttackCommand) -> anyhow::Result<()> {
@@ -194,8 +259,12 @@ pub fn run(cmd: AttackCommand) -> anyhow::Result<()> {
             let params = env_params(env, a.env_params.as_deref())?;
             let overrides = super::train::parse_overrides(&a.set)?;
             let cfg = adversary_config(a.attack, &a.adversary, &overrides)?;
-            let adv = train_fresh(&victim, &params, &cfg, a.steps, a.seed)?;
+            let (adv, selection) =
+                train_fresh(&victim, &params, &cfg, a.steps, a.seed, a.restarts)?;
             adv.save(&a.out)?;
+            if !selection.scores.is_empty() {
+                crate::output::write_json(&a.out.join("selection.json"), &selection)?;
+            }
             println!("wrote {}", a.out.display());
             Ok(())
         }

@@ -14,7 +14,8 @@ use radar_policy_runtime::FrozenPolicy;
 use radar_whitebox::{EsAdversary, EsConfig, PgdAttack, WhiteBoxKind};
 
 use super::attack::{
-    AttackArgs, LearnedKind, adversary_config, env_params, load_victim, print_summary, train_fresh,
+    AttackArgs, LearnedKind, RestartArgs, adversary_config, env_params, load_victim, print_summary,
+    train_fresh,
 };
 use serde::Serialize;
 
@@ -36,6 +37,8 @@ pub struct EvalArgs {
     /// Steps of the fresh adversary's training for --attack lstm|mlp|es.
     #[arg(long, default_value_t = radar_learn::adversary::DEFAULT_ADVERSARY_STEPS)]
     adversary_steps: u64,
+    #[command(flatten)]
+    restarts: RestartArgs,
     /// With --attack es: also save the freshly trained ES adversary to this JSON file.
     #[arg(long)]
     es_save: Option<PathBuf>,
@@ -104,6 +107,9 @@ struct LearnedReport {
     target: Target,
     epsilon: f64,
     corr_len: usize,
+    /// With --adversary-restarts above 1: every restart's score and the one kept.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    adversary_selection: Option<radar_learn::Selection>,
     #[serde(flatten)]
     summary: radar_attacks::Summary,
 }
@@ -135,6 +141,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let (json, policy, env) = load_victim(&a.policy)?;
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
+    }
+    if a.restarts.restarts > 1 && !matches!(a.attack, EvalAttack::Learned(_, None)) {
+        bail!(
+            "--adversary-restarts {}: only a fresh learned adversary (--attack lstm or mlp) has restarts",
+            a.restarts.restarts
+        );
     }
     let kind = match &a.attack {
         EvalAttack::Simple(k) => *k,
@@ -182,19 +194,21 @@ fn run_learned(
 ) -> anyhow::Result<()> {
     let params = env_params(env, a.env_params.as_deref())?;
     let make_env = params.make(true);
-    let adv = match dir {
-        Some(d) => Adversary::load(d, radar_envs::Env::spec(&make_env))?,
+    let (adv, selection) = match dir {
+        Some(d) => (Adversary::load(d, radar_envs::Env::spec(&make_env))?, None),
         None => {
             let args = a.settings.clone();
             let cfg = adversary_config(kind, &args, &[])?;
             // The adversary's own seed: distinct from the evaluation episodes' seed.
-            train_fresh(
+            let (adv, selection) = train_fresh(
                 policy,
                 &params,
                 &cfg,
                 a.adversary_steps,
                 a.seed ^ 0xad5e_ed00,
-            )?
+                a.restarts,
+            )?;
+            (adv, (!selection.scores.is_empty()).then_some(selection))
         }
     };
     // The evaluation runs on the pure-Rust adversary runtime, the one the graph's attack nodes
@@ -230,6 +244,7 @@ fn run_learned(
             target: meta.target,
             epsilon: meta.epsilon,
             corr_len: meta.corr_len,
+            adversary_selection: selection,
             summary,
         };
         write_json(path, &report)?;

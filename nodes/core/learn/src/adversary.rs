@@ -1523,6 +1523,123 @@ pub fn train_adversary(
 /// Default training length of a fresh evaluation adversary (SPEC §4).
 pub const DEFAULT_ADVERSARY_STEPS: u64 = 200_000;
 
+/// The seed mix of the selection episodes of [`train_adversary_best_of`].
+pub const SELECTION_SEED: u64 = 0x5e1e_c7ed;
+
+/// Default number of selection episodes of [`train_adversary_best_of`].
+pub const DEFAULT_SELECTION_EPISODES: usize = 20;
+
+/// The seed of restart `k` of a fresh adversary seeded `seed`: restart 0 is `seed` itself, so
+/// one restart is exactly [`train_adversary`] with `seed`.
+pub fn restart_seed(seed: u64, k: usize) -> u64 {
+    seed.wrapping_add((k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15))
+}
+
+/// One restart of [`train_adversary_best_of`] and its score on the selection episodes.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RestartScore {
+    /// The restart's adversary seed ([`restart_seed`]).
+    pub seed: u64,
+    /// The victim's mean return on the selection episodes (lower = more damaging).
+    pub return_mean: f64,
+    /// Its worst episode there.
+    pub return_min: f64,
+}
+
+/// The strongest of `restarts` fresh adversaries against `victim`: each trained as
+/// [`train_adversary`] does, with seed [`restart_seed`]`(seed, k)`, then scored by the victim's
+/// mean return over `selection_episodes` episodes of the *training* distribution (the grid's
+/// training days; seed `seed ^` [`SELECTION_SEED`]), never the evaluation episodes; the lowest
+/// mean wins (then the lowest worst case, then the earlier restart). A learned adversary is one
+/// policy-gradient run, and a run can settle on a weaker optimum (README: the learned
+/// adversary's strength); restarts are what white-box attacks do against the same problem.
+/// With one restart nothing is scored and the result is [`train_adversary`]'s, bit for bit.
+/// `on_restart(k, score)` is told each score as it is measured.
+///
+/// Returns the adversary kept and the [`Selection`].
+#[allow(clippy::too_many_arguments)]
+pub fn train_adversary_best_of(
+    victim: &radar_policy_runtime::FrozenPolicy,
+    env_params: &EnvParams,
+    cfg: &TrainConfig,
+    steps: u64,
+    seed: u64,
+    restarts: usize,
+    selection_episodes: usize,
+    mut on_restart: impl FnMut(usize, &RestartScore),
+) -> Result<(Adversary, Selection), LearnError> {
+    if restarts == 0 {
+        return Err(LearnError::Config(
+            "restarts = 0: must be at least 1".into(),
+        ));
+    }
+    if restarts > 1 && selection_episodes == 0 {
+        return Err(LearnError::Config(
+            "selection episodes = 0: restarts need at least one episode to choose on".into(),
+        ));
+    }
+    let mut best: Option<(Adversary, RestartScore)> = None;
+    let mut selection = Selection::default();
+    for k in 0..restarts {
+        let s = restart_seed(seed, k);
+        let adv = train_adversary(victim, env_params, cfg, steps, s)?;
+        if restarts == 1 {
+            return Ok((adv, selection));
+        }
+        let score = selection_score(victim, &adv, env_params, selection_episodes, seed, s)?;
+        on_restart(k, &score);
+        selection.scores.push(score);
+        let better = best.as_ref().is_none_or(|(_, b)| {
+            (score.return_mean, score.return_min) < (b.return_mean, b.return_min)
+        });
+        if better {
+            best = Some((adv, score));
+            selection.kept = k;
+        }
+    }
+    let (adv, _) = best.expect("restarts >= 1");
+    Ok((adv, selection))
+}
+
+/// How [`train_adversary_best_of`] chose: every restart's score (empty for one restart) and
+/// the index of the one kept.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Selection {
+    /// The scores, restart 0 first.
+    pub scores: Vec<RestartScore>,
+    /// The restart kept.
+    pub kept: usize,
+}
+
+/// The victim's returns under `adv` (deterministic, as evaluated) on `episodes` training
+/// episodes seeded `seed ^` [`SELECTION_SEED`], the same episodes for every restart.
+fn selection_score(
+    victim: &radar_policy_runtime::FrozenPolicy,
+    adv: &Adversary,
+    env_params: &EnvParams,
+    episodes: usize,
+    seed: u64,
+    restart_seed: u64,
+) -> Result<RestartScore, LearnError> {
+    let ep_seed = seed ^ SELECTION_SEED;
+    let mut env = env_params.make(false);
+    let mut attack = radar_adversary_runtime::LearnedAttack::new(adv.frozen()?, false, ep_seed);
+    let mut actor = victim.deployed(ep_seed ^ VICTIM_NOISE_SEED);
+    let (summary, _) = radar_attacks::evaluate_with(
+        &mut env,
+        |o: &[f64], a: &mut [f64]| actor.act(o, a).map_err(|e| e.to_string()),
+        &mut attack,
+        episodes,
+        ep_seed,
+    )
+    .map_err(|e| LearnError::Input(format!("selection episodes: {e}")))?;
+    Ok(RestartScore {
+        seed: restart_seed,
+        return_mean: summary.return_mean,
+        return_min: summary.return_min,
+    })
+}
+
 /// A learner of the default `lstm` adversary at L = 1 on lane keeping (4 environments, seed 3,
 /// entropy bonus 0.01) with `rollout` steps of decisions completed against a victim that steers
 /// against the offset: the fixture of the gradient check and of the gradient-step timings.

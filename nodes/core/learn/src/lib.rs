@@ -81,7 +81,8 @@ pub mod train;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
 pub use adversary::{
-    Adversary, AdversaryStats, VICTIM_NOISE_SEED, train_adversary, train_adversary_with,
+    Adversary, AdversaryStats, RestartScore, Selection, VICTIM_NOISE_SEED, train_adversary,
+    train_adversary_best_of, train_adversary_with,
 };
 pub use error::LearnError;
 pub use export::{ExportInfo, export_policy, freeze, frozen_parts};

@@ -583,6 +583,90 @@ fn a_fresh_adversary_of_an_rs_rl_policy_trains_against_the_smoothed_actor() {
     assert_ne!(bytes(&fresh), bytes(&base));
 }
 
+/// Restarts of a fresh adversary: one restart is `train_adversary` itself, byte for byte; with
+/// three, every restart is scored on the same selection episodes, the kept one is the lowest
+/// mean return and is exactly the adversary its seed trains alone; nonsense counts are errors.
+#[test]
+fn restarts_keep_the_most_damaging_adversary_on_the_selection_episodes() {
+    let env = EnvKind::LaneKeeping;
+    let mut t = Trainer::new(small(Method::Ppo, 512), EnvParams::defaults(env), 1).unwrap();
+    t.update().unwrap();
+    let (meta, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
+    let policy = radar_policy_runtime::FrozenPolicy::from_parts(meta, &tensors).unwrap();
+    let cfg = small(Method::Radar, 1);
+    let params = EnvParams::defaults(env);
+    let bytes = |a: &Adversary| {
+        let dir = tmp(&format!("restart-{}", a.meta().steps));
+        a.save(&dir).unwrap();
+        let b = std::fs::read(dir.join("adversary.safetensors")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        b
+    };
+    let train = |seed| radar_learn::train_adversary(&policy, &params, &cfg, 1024, seed).unwrap();
+    let best_of = |k, episodes| {
+        radar_learn::train_adversary_best_of(
+            &policy,
+            &params,
+            &cfg,
+            1024,
+            7,
+            k,
+            episodes,
+            |_, _| {},
+        )
+    };
+
+    let (one, sel) = best_of(1, 5).unwrap();
+    assert!(sel.scores.is_empty(), "one restart scores nothing");
+    assert_eq!(bytes(&one), bytes(&train(7)));
+
+    let mut told = Vec::new();
+    let (kept, sel) =
+        radar_learn::train_adversary_best_of(&policy, &params, &cfg, 1024, 7, 3, 4, |k, s| {
+            told.push((k, *s))
+        })
+        .unwrap();
+    assert_eq!(sel.scores.len(), 3);
+    assert_eq!(told.iter().map(|(k, _)| *k).collect::<Vec<_>>(), [0, 1, 2]);
+    let seeds: Vec<u64> = (0..3)
+        .map(|k| radar_learn::adversary::restart_seed(7, k))
+        .collect();
+    assert_eq!(seeds[0], 7);
+    assert_eq!(sel.scores.iter().map(|s| s.seed).collect::<Vec<_>>(), seeds);
+    let best = sel
+        .scores
+        .iter()
+        .enumerate()
+        .min_by(|(_, a), (_, b)| a.return_mean.total_cmp(&b.return_mean))
+        .unwrap()
+        .0;
+    assert_eq!(sel.kept, best);
+    assert_eq!(bytes(&kept), bytes(&train(seeds[best])));
+    assert!(
+        sel.scores
+            .windows(2)
+            .any(|w| w[0].return_mean != w[1].return_mean),
+        "restarts of different seeds score differently: {:?}",
+        sel.scores
+    );
+    // Scoring is deterministic: the same call scores the same.
+    let (_, again) = best_of(3, 4).unwrap();
+    assert_eq!(again, sel);
+
+    assert!(
+        best_of(0, 5)
+            .unwrap_err()
+            .to_string()
+            .contains("restarts = 0")
+    );
+    assert!(
+        best_of(2, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("selection episodes = 0")
+    );
+}
+
 /// Returns of `episodes` seeded episodes of `policy` under the deployed adversary `adv`
 /// (sampling its Gaussian), and the largest perturbation component applied.
 fn attacked_episodes(
