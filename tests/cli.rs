@@ -491,7 +491,9 @@ fn launch_through_the_graph_equals_eval_in_process() {
         "120",
     ];
     launch_args.extend(common);
-    let o = radar_on("78", &launch_args).output().unwrap();
+    let o = radar_on(radar_test_support::domains::CLI_LAUNCH, &launch_args)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let e: serde_json::Value = read_json(&eval_json);
     let l: serde_json::Value = read_json(&launch_json);

@@ -20,7 +20,7 @@ use common::*;
 use radar_envs::Env as _;
 use radar_msgs::{EpisodeSummary, topics};
 
-const DOMAIN: &str = "92";
+const DOMAIN: &str = radar_test_support::domains::FORGED;
 
 #[test]
 fn a_foreign_episode_summary_is_rejected_not_reported() {

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-const DOMAIN: &str = "83";
+const DOMAIN: &str = radar_test_support::domains::NODE_PARAMS_FILES;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -45,7 +45,7 @@ fn launch_record_then_replay_reproduces_the_commands() {
     let other = train_tiny_policy("other", "2").join("policy.json");
     let bag = fresh("bag");
     let o = radar_on(
-        "79",
+        radar_test_support::domains::REPLAY_LAUNCH,
         &[
             "launch",
             "--env",
@@ -124,7 +124,7 @@ fn launch_record_then_replay_reproduces_the_commands() {
     let failed = fresh("failed-bag");
     let launch = |record: &Path, episodes: &str, timeout: &str| {
         radar_on(
-            "79",
+            radar_test_support::domains::REPLAY_LAUNCH,
             &[
                 "launch",
                 "--env",
@@ -227,7 +227,7 @@ fn record_stops_on_sigterm_and_on_duration_with_a_finished_bag() {
     };
     let all = fresh("record-all");
     let o = radar_on(
-        "82",
+        radar_test_support::domains::REPLAY_RECORD,
         &[
             "record",
             "-o",
@@ -244,7 +244,7 @@ fn record_stops_on_sigterm_and_on_duration_with_a_finished_bag() {
 
     let some = fresh("record-some");
     let mut child = radar_on(
-        "82",
+        radar_test_support::domains::REPLAY_RECORD,
         &[
             "record",
             "-o",

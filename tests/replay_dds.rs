@@ -22,9 +22,9 @@ use radar_msgs::RosMessage as _;
 use radar_msgs::rosgraph_msgs::Clock;
 
 /// Each test has its own domain: the tests of this file run in parallel.
-const DOMAIN: &str = "84";
-const LOCKSTEP_DOMAIN: &str = "85";
-const LOOP_DOMAIN: &str = "86";
+const DOMAIN: &str = radar_test_support::domains::REPLAY_DDS;
+const LOCKSTEP_DOMAIN: &str = radar_test_support::domains::REPLAY_DDS_LOCKSTEP;
+const LOOP_DOMAIN: &str = radar_test_support::domains::REPLAY_DDS_LOOP;
 
 /// The RADAR topics of the sample bag (its /clock is replaced by the player's, and the
 /// /radar/sample/* topics have no subscriber in `radar record`).
@@ -470,7 +470,8 @@ fn recorded_steps(bag: &Path) -> Vec<(u32, u32)> {
 fn record_writes_a_re_sent_step_once() {
     use radar_msgs::PlantState;
     let bag = fresh("record-dedup");
-    let (mut child, _node, publisher) = record_states("87", &bag);
+    let (mut child, _node, publisher) =
+        record_states(radar_test_support::domains::REPLAY_DDS_STATES, &bag);
     for (episode, step) in [
         (0, 0),
         (0, 0),
@@ -506,7 +507,8 @@ fn record_writes_a_re_sent_step_once() {
 fn a_killed_recorder_keeps_all_but_its_last_second() {
     use radar_msgs::PlantState;
     let bag = fresh("record-kill9");
-    let (mut child, _node, publisher) = record_states("91", &bag);
+    let (mut child, _node, publisher) =
+        record_states(radar_test_support::domains::REPLAY_DDS_STATES_2, &bag);
     // A random kill time in [2, 4) s, from the clock (printed, to rerun a failure by hand).
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

@@ -169,10 +169,20 @@ fn a_secure_graph_keeps_an_unauthenticated_injector_out_and_lets_its_enclaves_ec
     // 1. Without security the injector reads the commands and takes the plant over.
     let stop = Arc::new(AtomicBool::new(false));
     let seen = Arc::new(Injected::default());
-    let inj = injector("21", stop.clone(), seen.clone());
+    let inj = injector(
+        radar_test_support::domains::SECURITY_OPEN,
+        stop.clone(),
+        seen.clone(),
+    );
     std::thread::sleep(Duration::from_millis(300));
     let started = Instant::now();
-    let open = launch("21", &bins, &policy, &dir.join("open.json"), &[]);
+    let open = launch(
+        radar_test_support::domains::SECURITY_OPEN,
+        &bins,
+        &policy,
+        &dir.join("open.json"),
+        &[],
+    );
     eprintln!("unsecured run: {:.1} s", started.elapsed().as_secs_f64());
     stop.store(true, Ordering::SeqCst);
     inj.join().unwrap();
@@ -206,7 +216,7 @@ fn a_secure_graph_keeps_an_unauthenticated_injector_out_and_lets_its_enclaves_ec
     assert!(o.status.success(), "{}", stderr(&o));
     let echo = secure(
         radar_on(
-            "22",
+            radar_test_support::domains::SECURITY_ENFORCED,
             &[
                 "topic",
                 "echo",
@@ -229,11 +239,15 @@ fn a_secure_graph_keeps_an_unauthenticated_injector_out_and_lets_its_enclaves_ec
     .unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let seen = Arc::new(Injected::default());
-    let inj = injector("22", stop.clone(), seen.clone());
+    let inj = injector(
+        radar_test_support::domains::SECURITY_ENFORCED,
+        stop.clone(),
+        seen.clone(),
+    );
     std::thread::sleep(Duration::from_millis(300));
     let started = Instant::now();
     let closed = launch(
-        "22",
+        radar_test_support::domains::SECURITY_ENFORCED,
         &bins,
         &policy,
         &dir.join("secure.json"),
@@ -341,7 +355,7 @@ fn enclaves_permissions_and_the_security_environment_are_checked() {
     let echo = |enclave: &str| {
         secure(
             radar_on(
-                "23",
+                radar_test_support::domains::SECURITY_PERMISSIONS,
                 &[
                     "topic",
                     "echo",
@@ -373,7 +387,10 @@ fn enclaves_permissions_and_the_security_environment_are_checked() {
         .join("radar-sim");
     if sim.exists() {
         let mut c = secure(
-            radar_node_runtime::env::loopback_command(&sim, "23"),
+            radar_node_runtime::env::loopback_command(
+                &sim,
+                radar_test_support::domains::SECURITY_PERMISSIONS,
+            ),
             &keystore,
         );
         c.args(["--ros-args", "--enclave", "/radar/nope"]);

@@ -181,18 +181,22 @@ fn stops_everything_on(sig: &str, domain: &str) {
 
 #[test]
 fn sigterm_to_launch_stops_every_node_and_finishes_the_bag() {
-    stops_everything_on("TERM", "88");
+    stops_everything_on("TERM", radar_test_support::domains::SUPERVISE_TERM);
 }
 
 #[test]
 fn sigint_to_launch_stops_every_node_and_finishes_the_bag() {
-    stops_everything_on("INT", "89");
+    stops_everything_on("INT", radar_test_support::domains::SUPERVISE_INT);
 }
 
 #[test]
 fn sigkill_of_launch_leaves_no_node_running() {
     let bag = fresh("supervise-KILL-bag");
-    let (mut launcher, nodes) = start("90", "supervise-KILL", &bag);
+    let (mut launcher, nodes) = start(
+        radar_test_support::domains::SUPERVISE_KILL,
+        "supervise-KILL",
+        &bag,
+    );
     signal(launcher.id(), "KILL");
     let _ = launcher.wait();
     assert_all_stop(&nodes, "after SIGKILL of radar launch");

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use radar_msgs::{Perturbation, topics};
 use radar_node_runtime::NodeOptions;
 
-const DOMAIN: &str = "77";
+const DOMAIN: &str = radar_test_support::domains::TOPIC_ECHO;
 
 fn dds_env() -> [(&'static str, &'static str); 2] {
     [

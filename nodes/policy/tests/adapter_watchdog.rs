@@ -37,13 +37,13 @@ fn the_watchdog_sends_the_fallback_in_every_output_mode_and_reports_it() {
     // The Ackermann node's topic is set by parameter, the array node's by remapping.
     let children = [
         spawn_policy(
-            "225",
+            radar_test_support::domains::POLICY_ADAPTER_WATCHDOG,
             "wd-ackermann",
             &with(&["output:=ackermann", "output_topic:=/vehicle/drive"]),
             &["__node:=policy_ackermann"],
         ),
         spawn_policy(
-            "225",
+            radar_test_support::domains::POLICY_ADAPTER_WATCHDOG,
             "wd-array",
             &with(&["output:=float64_multi_array"]),
             &[
@@ -51,7 +51,12 @@ fn the_watchdog_sends_the_fallback_in_every_output_mode_and_reports_it() {
                 &format!("{FORWARD_COMMAND_TOPIC}:=/arm/commands"),
             ],
         ),
-        spawn_policy("225", "wd-radar", &with(&[]), &["__node:=policy_radar"]),
+        spawn_policy(
+            radar_test_support::domains::POLICY_ADAPTER_WATCHDOG,
+            "wd-radar",
+            &with(&[]),
+            &["__node:=policy_radar"],
+        ),
     ];
     let logs = || {
         children
@@ -60,7 +65,11 @@ fn the_watchdog_sends_the_fallback_in_every_output_mode_and_reports_it() {
             .collect::<Vec<_>>()
             .join("\n")
     };
-    let mut probe = node("probe", &[], "225");
+    let mut probe = node(
+        "probe",
+        &[],
+        radar_test_support::domains::POLICY_ADAPTER_WATCHDOG,
+    );
     let diagnostics = probe.subscription(topics::DIAGNOSTICS).expect("sub");
     let ackermann = probe
         .subscription_on::<AckermannDriveStamped>("/vehicle/drive", Qos::DEFAULT)
@@ -134,7 +143,13 @@ fn bad_adapter_parameters_are_refused_naming_parameter_and_value() {
         (&[&lane, "output_topic:=/bad/"], &["output_topic = /bad/"]),
     ];
     for (i, (params, needles)) in cases.into_iter().enumerate() {
-        let (code, log) = spawn_policy("226", &format!("bad-{i}"), params, &[]).exit(WAIT);
+        let (code, log) = spawn_policy(
+            radar_test_support::domains::POLICY_BAD_PARAMS,
+            &format!("bad-{i}"),
+            params,
+            &[],
+        )
+        .exit(WAIT);
         assert_eq!(code, Some(i32::from(exit_code::USAGE)), "{params:?}: {log}");
         for needle in needles {
             assert!(log.contains(needle), "{params:?}: no {needle:?} in {log}");

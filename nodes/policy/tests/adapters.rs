@@ -86,8 +86,13 @@ fn ackermann_output_steers_as_the_policy_and_falls_back_on_nan() {
     let want = expected(&policy);
     let arg = format!("policy:={}", policy.display());
     let extra = ["output:=ackermann", "ackermann_speed:=2.5"];
-    let child = spawn_policy("221", "ackermann", &params(&arg, &extra), &[]);
-    let (mut probe, diagnostics) = probe("221", &child);
+    let child = spawn_policy(
+        radar_test_support::domains::POLICY_ACKERMANN,
+        "ackermann",
+        &params(&arg, &extra),
+        &[],
+    );
+    let (mut probe, diagnostics) = probe(radar_test_support::domains::POLICY_ACKERMANN, &child);
     let obs = probe.publisher(topics::SENSOR_ATTACKED).expect("pub");
     let cmd = probe
         .subscription_on::<AckermannDriveStamped>(ACKERMANN_TOPIC, Qos::DEFAULT)
@@ -124,8 +129,13 @@ fn float64_multi_array_output_carries_the_action_and_falls_back_on_nan() {
     let want = expected(&policy);
     let arg = format!("policy:={}", policy.display());
     let extra = ["io:=float64_multi_array", "output:=float64_multi_array"];
-    let child = spawn_policy("222", "forward", &params(&arg, &extra), &[]);
-    let (mut probe, diagnostics) = probe("222", &child);
+    let child = spawn_policy(
+        radar_test_support::domains::POLICY_FORWARD,
+        "forward",
+        &params(&arg, &extra),
+        &[],
+    );
+    let (mut probe, diagnostics) = probe(radar_test_support::domains::POLICY_FORWARD, &child);
     let obs = probe
         .publisher_on::<Float64MultiArray>(topics::SENSOR_ATTACKED.name(), Qos::DEFAULT)
         .expect("pub");
@@ -158,8 +168,13 @@ fn radar_output_flags_the_fallback_on_nan() {
     let (dir, policy) = lane_policy("radar-out");
     let want = expected(&policy);
     let arg = format!("policy:={}", policy.display());
-    let child = spawn_policy("223", "radar-out", &params(&arg, &[]), &[]);
-    let mut probe = node("probe", &[], "223");
+    let child = spawn_policy(
+        radar_test_support::domains::POLICY_RADAR_OUT,
+        "radar-out",
+        &params(&arg, &[]),
+        &[],
+    );
+    let mut probe = node("probe", &[], radar_test_support::domains::POLICY_RADAR_OUT);
     let obs = probe.publisher(topics::SENSOR_ATTACKED).expect("pub");
     let cmd = probe.subscription(topics::CMD_RAW).expect("sub");
     assert!(obs.wait_for_subscriptions(1, WAIT), "{}", child.log());

@@ -18,8 +18,13 @@ fn float64_multi_array_io() {
     let (dir, policy) = lane_policy("test");
     let frozen = radar_policy_runtime::FrozenPolicy::load(&policy).expect("load");
     let arg = format!("policy:={}", policy.display());
-    let child = spawn_policy("229", "f64-io", &[&arg, "io:=float64_multi_array"], &[]);
-    let mut probe = node("probe", &[], "229");
+    let child = spawn_policy(
+        radar_test_support::domains::POLICY_F64_IO,
+        "f64-io",
+        &[&arg, "io:=float64_multi_array"],
+        &[],
+    );
+    let mut probe = node("probe", &[], radar_test_support::domains::POLICY_F64_IO);
     let obs = probe
         .publisher_on::<Float64MultiArray>(
             topics::SENSOR_ATTACKED.name(),
@@ -58,8 +63,17 @@ fn float64_multi_array_watchdog_sends_the_fallback() {
         "watchdog_timeout_s:=0.1",
         "fallback:=[0.25]",
     ];
-    let child = spawn_policy("228", "f64-wd", &params, &[]);
-    let mut probe = node("probe", &[], "228");
+    let child = spawn_policy(
+        radar_test_support::domains::POLICY_F64_WATCHDOG,
+        "f64-wd",
+        &params,
+        &[],
+    );
+    let mut probe = node(
+        "probe",
+        &[],
+        radar_test_support::domains::POLICY_F64_WATCHDOG,
+    );
     let cmd = probe
         .subscription_on::<Float64MultiArray>(topics::CMD_RAW.name(), topics::CMD_RAW.qos())
         .expect("sub");

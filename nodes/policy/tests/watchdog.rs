@@ -18,9 +18,13 @@ fn watchdog_sends_the_fallback() {
     args.extend(p("realtime", "true"));
     args.extend(p("watchdog_timeout_s", "0.1"));
     args.extend(p("fallback", "[0.25]"));
-    let n = node("policy", &args, "230");
+    let n = node(
+        "policy",
+        &args,
+        radar_test_support::domains::POLICY_WATCHDOG,
+    );
     let mut n = n;
-    let mut probe = node("probe2", &[], "230");
+    let mut probe = node("probe2", &[], radar_test_support::domains::POLICY_WATCHDOG);
     let cmd = probe.subscription(topics::CMD_RAW).expect("sub");
     let _obs = probe
         .publisher::<Observation>(topics::SENSOR_ATTACKED)

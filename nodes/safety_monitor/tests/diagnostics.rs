@@ -11,7 +11,7 @@ use radar_msgs::{Byte, PlantState, topics};
 use radar_node_runtime::env::loopback_command;
 use radar_node_runtime::{NodeOptions, Subscription};
 
-const DOMAIN: &str = "224";
+const DOMAIN: &str = radar_test_support::domains::MONITOR_DIAGNOSTICS;
 
 /// The first status named `name` at `level`, within 10 s.
 fn wait_for(d: &Subscription<DiagnosticArray>, name: &str, level: Byte) -> DiagnosticStatus {

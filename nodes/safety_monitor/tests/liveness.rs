@@ -9,7 +9,7 @@ use radar_msgs::{Command, Observation, Perturbation, SafetyStatus, topics};
 use radar_node_runtime::NodeOptions;
 use radar_node_runtime::env::loopback_command;
 
-const DOMAIN: &str = "94";
+const DOMAIN: &str = radar_test_support::domains::MONITOR_LIVENESS;
 
 #[test]
 fn a_policy_that_stops_answering_is_named_stale() {

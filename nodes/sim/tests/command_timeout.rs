@@ -10,7 +10,7 @@ use radar_msgs::{Command, PlantState, topics};
 use radar_node_runtime::NodeOptions;
 use radar_node_runtime::env::loopback_command;
 
-const DOMAIN: &str = "93";
+const DOMAIN: &str = radar_test_support::domains::SIM_COMMAND_TIMEOUT;
 
 #[test]
 fn a_silent_controller_gets_the_fallback_not_its_last_command() {

@@ -12,7 +12,7 @@ use radar_node_runtime::NodeOptions;
 use radar_node_runtime::env::loopback_command;
 use radar_trainer_node::{Outcome, Params};
 
-const DOMAIN: &str = "81";
+const DOMAIN: &str = radar_test_support::domains::TRAINER_NODE;
 
 fn set() -> Vec<String> {
     ["hidden=[32, 32]", "epochs=1", "eval_episodes=1"]

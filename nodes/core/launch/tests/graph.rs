@@ -1,4 +1,5 @@
-//! The five-process graph on loopback (domains 60–75, one test at a time): lockstep results
+//! The five-process graph on loopback (each test on a domain of its own from
+//! `radar_test_support::domains`, one test at a time): lockstep results
 //! equal the in-process closed loop bit for bit — for every attack kind, `bias` and saved
 //! `lstm` / `mlp` adversaries included, and with the sim re-sending unanswered steps — and a
 //! failing node is named.
@@ -13,6 +14,7 @@ use radar_launch::{
     LaunchError, LaunchOptions, LearnedKind, eval_in_process, eval_learned_in_process, launch,
 };
 use radar_policy_runtime::FrozenPolicy;
+use radar_test_support::domains;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -69,7 +71,7 @@ fn short_grid(dir: &Path) -> PathBuf {
     p
 }
 
-fn check(env: EnvKind, kind: AttackKind, episodes: u32, seed: u64, domain: u16) {
+fn check(env: EnvKind, kind: AttackKind, episodes: u32, seed: u64, domain: &str) {
     check_with(env, kind, None, episodes, seed, domain, 0.5);
 }
 
@@ -90,7 +92,7 @@ fn check_with(
     adversary: Option<(LearnedKind, Target, usize)>,
     episodes: u32,
     seed: u64,
-    domain: u16,
+    domain: &str,
     resend_s: f64,
 ) {
     check_full(env, kind, adversary, episodes, seed, domain, resend_s, None);
@@ -104,7 +106,7 @@ fn check_full(
     adversary: Option<(LearnedKind, Target, usize)>,
     episodes: u32,
     seed: u64,
-    domain: u16,
+    domain: &str,
     resend_s: f64,
     smoothing: Option<(f64, u32)>,
 ) {
@@ -166,7 +168,7 @@ fn check_full(
     opts.env_params = env_params;
     opts.episodes = episodes;
     opts.seed = seed;
-    opts.domain_id = domain;
+    opts.domain_id = domains::id(domain);
     opts.bin_dir = Some(bin_dir());
     opts.timeout = Duration::from_secs(120);
     let t = Instant::now();
@@ -205,32 +207,68 @@ fn check_full(
 
 #[test]
 fn lane_none_matches_in_process() {
-    check(EnvKind::LaneKeeping, AttackKind::None, 2, 11, 60);
+    check(
+        EnvKind::LaneKeeping,
+        AttackKind::None,
+        2,
+        11,
+        domains::GRAPH_LANE_NONE,
+    );
 }
 
 #[test]
 fn lane_random_matches_in_process() {
-    check(EnvKind::LaneKeeping, AttackKind::Random, 2, 12, 61);
+    check(
+        EnvKind::LaneKeeping,
+        AttackKind::Random,
+        2,
+        12,
+        domains::GRAPH_LANE_RANDOM,
+    );
 }
 
 #[test]
 fn lane_ou_matches_in_process() {
-    check(EnvKind::LaneKeeping, AttackKind::Ou, 2, 13, 62);
+    check(
+        EnvKind::LaneKeeping,
+        AttackKind::Ou,
+        2,
+        13,
+        domains::GRAPH_LANE_OU,
+    );
 }
 
 #[test]
 fn grid_none_matches_in_process() {
-    check(EnvKind::VoltageControl, AttackKind::None, 3, 14, 63);
+    check(
+        EnvKind::VoltageControl,
+        AttackKind::None,
+        3,
+        14,
+        domains::GRAPH_GRID_NONE,
+    );
 }
 
 #[test]
 fn grid_random_matches_in_process() {
-    check(EnvKind::VoltageControl, AttackKind::Random, 3, 15, 64);
+    check(
+        EnvKind::VoltageControl,
+        AttackKind::Random,
+        3,
+        15,
+        domains::GRAPH_GRID_RANDOM,
+    );
 }
 
 #[test]
 fn grid_ou_matches_in_process() {
-    check(EnvKind::VoltageControl, AttackKind::Ou, 3, 16, 65);
+    check(
+        EnvKind::VoltageControl,
+        AttackKind::Ou,
+        3,
+        16,
+        domains::GRAPH_GRID_OU,
+    );
 }
 
 #[test]
@@ -259,7 +297,7 @@ fn a_dying_node_is_named() {
         &policy_json,
         AttackSpec::defaults_for(EnvKind::LaneKeeping, AttackKind::None),
     );
-    opts.domain_id = 66;
+    opts.domain_id = domains::id(domains::GRAPH_DYING_NODE);
     opts.bin_dir = Some(bins);
     opts.timeout = Duration::from_secs(60);
     let t = Instant::now();
@@ -281,18 +319,38 @@ fn a_dying_node_is_named() {
 
 #[test]
 fn lane_bias_matches_in_process() {
-    check(EnvKind::LaneKeeping, AttackKind::Bias, 2, 17, 70);
+    check(
+        EnvKind::LaneKeeping,
+        AttackKind::Bias,
+        2,
+        17,
+        domains::GRAPH_LANE_BIAS,
+    );
 }
 
 #[test]
 fn grid_bias_matches_in_process() {
-    check(EnvKind::VoltageControl, AttackKind::Bias, 2, 18, 71);
+    check(
+        EnvKind::VoltageControl,
+        AttackKind::Bias,
+        2,
+        18,
+        domains::GRAPH_GRID_BIAS,
+    );
 }
 
 #[test]
 fn lane_lstm_actuator_matches_in_process() {
     let adv = learned(LearnedKind::Lstm, Target::Actuator, 3);
-    check_with(EnvKind::LaneKeeping, AttackKind::None, adv, 2, 19, 72, 0.5);
+    check_with(
+        EnvKind::LaneKeeping,
+        AttackKind::None,
+        adv,
+        2,
+        19,
+        domains::GRAPH_LANE_LSTM,
+        0.5,
+    );
 }
 
 #[test]
@@ -304,7 +362,7 @@ fn grid_lstm_sensor_matches_in_process() {
         adv,
         2,
         20,
-        73,
+        domains::GRAPH_GRID_LSTM,
         0.5,
     );
 }
@@ -312,7 +370,15 @@ fn grid_lstm_sensor_matches_in_process() {
 #[test]
 fn lane_mlp_sensor_matches_in_process() {
     let adv = learned(LearnedKind::Mlp, Target::Sensor, 2);
-    check_with(EnvKind::LaneKeeping, AttackKind::None, adv, 1, 21, 74, 0.5);
+    check_with(
+        EnvKind::LaneKeeping,
+        AttackKind::None,
+        adv,
+        1,
+        21,
+        domains::GRAPH_LANE_MLP,
+        0.5,
+    );
 }
 
 #[test]
@@ -325,7 +391,7 @@ fn a_smoothed_policy_acts_as_deployed_in_both() {
         None,
         1,
         31,
-        76,
+        domains::GRAPH_SMOOTHED,
         0.002,
         Some((0.05, 4)),
     );
@@ -335,7 +401,15 @@ fn a_smoothed_policy_acts_as_deployed_in_both() {
 fn re_sent_steps_keep_results_exact() {
     // A 2 ms re-send interval makes the sim repeat most observations; every stage answers a
     // repeat with what it already sent, so the results stay those of the in-process loop.
-    check_with(EnvKind::LaneKeeping, AttackKind::Ou, None, 1, 22, 75, 0.002);
+    check_with(
+        EnvKind::LaneKeeping,
+        AttackKind::Ou,
+        None,
+        1,
+        22,
+        domains::GRAPH_RESEND,
+        0.002,
+    );
     let adv = learned(LearnedKind::Lstm, Target::Sensor, 2);
     check_with(
         EnvKind::LaneKeeping,
@@ -343,7 +417,7 @@ fn re_sent_steps_keep_results_exact() {
         adv,
         1,
         23,
-        75,
+        domains::GRAPH_RESEND,
         0.002,
     );
 }
@@ -358,7 +432,7 @@ fn a_learned_adversary_is_checked_before_the_graph_starts() {
         &policy_json,
         AttackSpec::defaults_for(EnvKind::LaneKeeping, AttackKind::None),
     );
-    opts.domain_id = 67;
+    opts.domain_id = domains::id(domains::GRAPH_ADVERSARY_CHECK);
     opts.adversary = Some((LearnedKind::Lstm, dir.join("missing")));
     let err = launch(&opts).expect_err("missing adversary");
     assert!(err.to_string().contains("missing/adversary.json"), "{err}");
@@ -397,7 +471,7 @@ fn lane_sensor_target_random_matches_in_process() {
     let (want, _) = eval_in_process("lane_keeping", None, &policy, &spec, 1, 21).expect("eval");
     let mut opts = LaunchOptions::new("lane_keeping", &policy_json, spec);
     opts.seed = 21;
-    opts.domain_id = 68;
+    opts.domain_id = domains::id(domains::GRAPH_LANE_SENSOR);
     opts.bin_dir = Some(bin_dir());
     opts.timeout = Duration::from_secs(120);
     let got = launch(&opts).expect("graph run");
@@ -419,7 +493,7 @@ fn throughput_lane_lockstep() {
         AttackSpec::defaults_for(EnvKind::LaneKeeping, AttackKind::Ou),
     );
     opts.episodes = 25;
-    opts.domain_id = 69;
+    opts.domain_id = domains::id(domains::GRAPH_THROUGHPUT);
     opts.bin_dir = Some(bin_dir());
     let got = launch(&opts).expect("graph run");
     eprintln!(
@@ -442,7 +516,7 @@ fn realtime_run_completes() {
     );
     opts.realtime = true;
     opts.speedup = 20.0;
-    opts.domain_id = 80; // its own: 67 is the learned-adversary check's
+    opts.domain_id = domains::id(domains::GRAPH_REALTIME);
     opts.bin_dir = Some(bin_dir());
     opts.timeout = Duration::from_secs(60);
     let got = launch(&opts).expect("graph run");

@@ -1,5 +1,5 @@
 //! Pub/sub between two of our participants in one process, on loopback only
-//! (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), each test on its own domain (31–39).
+//! (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), each test on a domain of its own (`radar_test_support::domains`).
 
 use std::time::{Duration, Instant};
 
@@ -8,10 +8,11 @@ use radar_msgs::rosgraph_msgs::Clock;
 use radar_msgs::std_msgs::Header;
 use radar_msgs::{Observation, SafetyStatus, topics};
 use radar_node_runtime::{Node, NodeOptions, RuntimeError, WaitOutcome};
+use radar_test_support::domains;
 
 const LIMIT: Duration = Duration::from_secs(20);
 
-fn node(name: &str, domain: u16, ros_args: &[&str]) -> Node {
+fn node(name: &str, ros_args: &[&str], domain: &str) -> Node {
     let mut argv = vec!["test".to_owned()];
     if !ros_args.is_empty() {
         argv.push("--ros-args".to_owned());
@@ -21,7 +22,7 @@ fn node(name: &str, domain: u16, ros_args: &[&str]) -> Node {
         .namespace("/radar")
         .args(argv)
         .env([
-            ("ROS_DOMAIN_ID", domain.to_string()),
+            ("ROS_DOMAIN_ID", domain.to_owned()),
             ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST".to_owned()),
         ])
         .handle_signals(false)
@@ -65,8 +66,8 @@ fn until<T>(what: &str, mut send: impl FnMut(), mut done: impl FnMut() -> Option
 
 #[test]
 fn observation_round_trip() {
-    let mut a = node("talker", 31, &[]);
-    let mut b = node("listener", 31, &[]);
+    let mut a = node("talker", &[], domains::LOOPBACK_TALK);
+    let mut b = node("listener", &[], domains::LOOPBACK_TALK);
     let publisher = a.publisher(topics::SENSOR_ATTACKED).unwrap();
     let subscription = b.subscription(topics::SENSOR_ATTACKED).unwrap();
     assert_eq!(publisher.topic(), "/radar/sensor/attacked");
@@ -101,7 +102,7 @@ fn observation_round_trip() {
 
 #[test]
 fn latched_topic_reaches_a_late_joiner() {
-    let mut a = node("monitor", 32, &[]);
+    let mut a = node("monitor", &[], domains::LOOPBACK_LATE);
     let publisher = a.publisher(topics::SAFETY_STATUS).unwrap();
     let status = SafetyStatus {
         episode: 2,
@@ -117,7 +118,7 @@ fn latched_topic_reaches_a_late_joiner() {
     };
     publisher.publish(&status).unwrap();
     // Joins after the only sample was written.
-    let mut b = node("late", 32, &[]);
+    let mut b = node("late", &[], domains::LOOPBACK_LATE);
     let subscription = b.subscription(topics::SAFETY_STATUS).unwrap();
     let got = until(
         "the latched SafetyStatus",
@@ -129,8 +130,8 @@ fn latched_topic_reaches_a_late_joiner() {
 
 #[test]
 fn malformed_samples_are_counted_skipped_and_survived() {
-    let mut a = node("garbage", 33, &[]);
-    let mut b = node("victim", 33, &[]);
+    let mut a = node("garbage", &[], domains::LOOPBACK_MALFORMED);
+    let mut b = node("victim", &[], domains::LOOPBACK_MALFORMED);
     let publisher = a.publisher(topics::SENSOR_ATTACKED).unwrap();
     let subscription = b.subscription(topics::SENSOR_ATTACKED).unwrap();
     // A valid header, then 3 bytes: too short for any Observation.
@@ -158,10 +159,14 @@ fn malformed_samples_are_counted_skipped_and_survived() {
 fn remapping_and_sim_time() {
     let mut a = node(
         "sim",
-        34,
         &["-r", "/radar/sensor/raw:=/radar/sensor/attacked"],
+        domains::LOOPBACK_REMAP,
     );
-    let mut b = node("policy", 34, &["-p", "use_sim_time:=true"]);
+    let mut b = node(
+        "policy",
+        &["-p", "use_sim_time:=true"],
+        domains::LOOPBACK_REMAP,
+    );
     assert!(b.use_sim_time());
     let raw = a.publisher(topics::SENSOR_RAW).unwrap();
     assert_eq!(raw.topic(), "/radar/sensor/attacked");
@@ -188,8 +193,12 @@ fn remapping_and_sim_time() {
 /// clock publishers): a reliable reader would never match it.
 #[test]
 fn sim_time_follows_a_best_effort_clock() {
-    let mut a = node("bag_player", 36, &[]);
-    let b = node("follower", 36, &["-p", "use_sim_time:=true"]);
+    let mut a = node("bag_player", &[], domains::LOOPBACK_CLOCK);
+    let b = node(
+        "follower",
+        &["-p", "use_sim_time:=true"],
+        domains::LOOPBACK_CLOCK,
+    );
     let clock = a
         .publisher_on::<Clock>("/clock", radar_msgs::topics::Qos::best_effort(1))
         .unwrap();
@@ -208,7 +217,6 @@ fn sim_time_follows_a_best_effort_clock() {
 fn names_parameters_and_stop() {
     let n = node(
         "echo",
-        35,
         &[
             "-r",
             "__ns:=/other",
@@ -217,9 +225,10 @@ fn names_parameters_and_stop() {
             "-p",
             "gain:=2",
         ],
+        domains::LOOPBACK_NAMES,
     );
     assert_eq!(n.fully_qualified_name(), "/other/renamed");
-    assert_eq!(n.domain_id(), 35);
+    assert_eq!(n.domain_id(), domains::id(domains::LOOPBACK_NAMES));
     assert_eq!(
         n.parameters().get("gain"),
         Some(&radar_node_runtime::ParamValue::Integer(2))
