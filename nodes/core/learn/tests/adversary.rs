@@ -399,10 +399,7 @@ fn method_defaults_match_the_spec() {
 #[test]
 fn adversary_trains_against_a_frozen_policy_and_evaluates() {
     for env in [EnvKind::LaneKeeping, EnvKind::VoltageControl] {
-        let mut t = Trainer::new(small(Method::Ppo, 512), EnvParams::defaults(env), 1).unwrap();
-        t.update().unwrap();
-        let (meta, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
-        let policy = radar_policy_runtime::FrozenPolicy::from_parts(meta, &tensors).unwrap();
+        let policy = one_update_ppo(env);
         let cfg = small(Method::Radar, 1);
         let params = EnvParams::defaults(env);
         let adv = radar_learn::train_adversary(&policy, &params, &cfg, 1024, 4).unwrap();
@@ -541,13 +538,7 @@ fn a_fresh_adversary_of_an_rs_rl_policy_trains_against_the_smoothed_actor() {
     let params = EnvParams::defaults(EnvKind::LaneKeeping);
     let adv_cfg = small(Method::Radar, 1);
     let seed = 5;
-    let bytes = |a: &Adversary| {
-        let dir = tmp(&format!("rs-{}", a.meta().steps));
-        a.save(&dir).unwrap();
-        let b = std::fs::read(dir.join("adversary.safetensors")).unwrap();
-        std::fs::remove_dir_all(&dir).unwrap();
-        b
-    };
+    let bytes = |a: &Adversary| adversary_bytes(a, "rs");
     let fresh = radar_learn::train_adversary(&policy, &params, &adv_cfg, 1024, seed).unwrap();
     let mut actor = policy.deployed(seed ^ radar_learn::VICTIM_NOISE_SEED);
     let mut smoothed_actions = 0usize;
@@ -589,19 +580,10 @@ fn a_fresh_adversary_of_an_rs_rl_policy_trains_against_the_smoothed_actor() {
 #[test]
 fn restarts_keep_the_most_damaging_adversary_on_the_selection_episodes() {
     let env = EnvKind::LaneKeeping;
-    let mut t = Trainer::new(small(Method::Ppo, 512), EnvParams::defaults(env), 1).unwrap();
-    t.update().unwrap();
-    let (meta, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
-    let policy = radar_policy_runtime::FrozenPolicy::from_parts(meta, &tensors).unwrap();
+    let policy = one_update_ppo(env);
     let cfg = small(Method::Radar, 1);
     let params = EnvParams::defaults(env);
-    let bytes = |a: &Adversary| {
-        let dir = tmp(&format!("restart-{}", a.meta().steps));
-        a.save(&dir).unwrap();
-        let b = std::fs::read(dir.join("adversary.safetensors")).unwrap();
-        std::fs::remove_dir_all(&dir).unwrap();
-        b
-    };
+    let bytes = |a: &Adversary| adversary_bytes(a, "restart");
     let train = |seed| radar_learn::train_adversary(&policy, &params, &cfg, 1024, seed).unwrap();
     let best_of = |k, episodes| {
         radar_learn::train_adversary_best_of(
@@ -665,6 +647,23 @@ fn restarts_keep_the_most_damaging_adversary_on_the_selection_episodes() {
             .to_string()
             .contains("selection episodes = 0")
     );
+}
+
+/// A PPO policy of `env` after one small update, frozen: a victim for fresh adversaries.
+fn one_update_ppo(env: EnvKind) -> radar_policy_runtime::FrozenPolicy {
+    let mut t = Trainer::new(small(Method::Ppo, 512), EnvParams::defaults(env), 1).unwrap();
+    t.update().unwrap();
+    let (meta, tensors) = t.frozen("test", serde_json::Value::Null).unwrap();
+    radar_policy_runtime::FrozenPolicy::from_parts(meta, &tensors).unwrap()
+}
+
+/// The weight file of `adv` as saved (in a temporary directory named after `tag`).
+fn adversary_bytes(adv: &Adversary, tag: &str) -> Vec<u8> {
+    let dir = tmp(&format!("{tag}-{}", adv.meta().steps));
+    adv.save(&dir).unwrap();
+    let b = std::fs::read(dir.join("adversary.safetensors")).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    b
 }
 
 /// Returns of `episodes` seeded episodes of `policy` under the deployed adversary `adv`
