@@ -203,14 +203,38 @@ impl<'a> Results<'a> {
     }
 
     /// The strongest time-correlated attack on `variant` (SPEC §4): of every time-correlated
-    /// evaluation, the one with the lowest mean return over seeds.
+    /// evaluation, the one with the lowest mean return over seeds — over the same seeds for
+    /// every attack: those that have finished every time-correlated evaluation any seed has
+    /// (in a partial report a seed whose evaluations are still under way would otherwise
+    /// enter some attacks' means and not others'); when no seed has them all, every seed's.
     pub(super) fn strongest(&self, env: &str, variant: &str) -> Option<(String, Vec<EvalMetrics>)> {
-        self.correlated_tags(env, variant)
+        let tags = self.correlated_tags(env, variant);
+        let id = |s: u64, t: &str| format!("eval/{env}/{variant}/s{s}/{t}");
+        let has = |s: u64, t: &str| self.evals.contains_key(id(s, t).as_str());
+        let finished: Vec<&String> = tags
+            .iter()
+            .filter(|t| self.seeds().iter().any(|&s| has(s, t)))
+            .collect();
+        let complete: Vec<u64> = self
+            .seeds()
+            .iter()
+            .copied()
+            .filter(|&s| finished.iter().all(|t| has(s, t)))
+            .collect();
+        let seeds = if complete.is_empty() {
+            self.seeds()
+        } else {
+            &complete
+        };
+        finished
             .into_iter()
             .filter_map(|t| {
-                let (m, _) = self.eval(env, variant, &t);
+                let m: Vec<EvalMetrics> = seeds
+                    .iter()
+                    .filter_map(|&s| self.evals.get(id(s, t).as_str()).copied())
+                    .collect();
                 let s = Stat::of(&m.iter().map(|x| x.return_mean).collect::<Vec<_>>())?;
-                Some((t, m, s.mean))
+                Some((t.clone(), m, s.mean))
             })
             .min_by(|a, b| a.2.total_cmp(&b.2))
             .map(|(t, m, _)| (t, m))
@@ -1254,6 +1278,45 @@ mod tests {
             res.strongest("lane_keeping", "ppo").expect("some").0,
             "es-L10"
         );
+    }
+
+    /// In a partial report every attack is compared over the same seeds: a seed with only
+    /// some of its evaluations finished does not enter some attacks' means and not others'.
+    #[test]
+    fn the_strongest_attack_compares_every_attack_over_the_same_seeds() {
+        let plan = build(&Profile::builtin(ProfileName::Quick));
+        assert_eq!(plan.profile.seeds, [1, 2]);
+        let mut res = Results::empty(&plan);
+        let tags = res.correlated_tags("lane_keeping", "ppo");
+        for (i, tag) in tags.iter().enumerate() {
+            let id = format!("eval/lane_keeping/ppo/s1/{tag}");
+            let id = plan.get(&id).expect("planned").id.as_str();
+            // es-L10 the strongest on seed 1.
+            let r = if tag == "es-L10" {
+                10.0
+            } else {
+                50.0 + i as f64
+            };
+            res.evals.insert(id, metrics(r));
+        }
+        // Seed 2 has one attack finished, far stronger: it would make lstm-L1 the minimum
+        // of means over different seeds.
+        let id = plan
+            .get("eval/lane_keeping/ppo/s2/lstm-L1")
+            .expect("planned")
+            .id
+            .as_str();
+        res.evals.insert(id, metrics(-500.0));
+        let (tag, m) = res.strongest("lane_keeping", "ppo").expect("some");
+        assert_eq!((tag.as_str(), m.len()), ("es-L10", 1));
+        // Once seed 2 has them all, both seeds count.
+        for tag in &tags {
+            let id = format!("eval/lane_keeping/ppo/s2/{tag}");
+            let id = plan.get(&id).expect("planned").id.as_str();
+            res.evals.entry(id).or_insert(metrics(60.0));
+        }
+        let (tag, m) = res.strongest("lane_keeping", "ppo").expect("some");
+        assert_eq!((tag.as_str(), m.len()), ("lstm-L1", 2));
     }
 
     #[test]
