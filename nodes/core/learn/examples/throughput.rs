@@ -14,7 +14,9 @@
 //! methods), and the median seconds in rollouts, in updates, and of the adversary's update on
 //! its own thread (it overlaps the victim's update). It then times one gradient step of the
 //! policy and critics through the Rust path that training takes and through libtorch's
-//! autograd (the reference it is checked against). With a method that trains against the
+//! autograd (the reference it is checked against), and the same Rust step on the minibatches
+//! of 2 and of 5 seeds stacked as one (128 and 320 samples): what training several seeds as
+//! one batch of networks could save at most. With a method that trains against the
 //! learned adversary among them, it also times one adversary gradient step through the Rust
 //! path that training takes and through libtorch's autograd (the reference it is checked
 //! against).
@@ -139,6 +141,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
          ({:.2}x)",
         torch / rust
     );
+    for k in [2, 5] {
+        let (large, small) = radar_learn::train::gradient_step_scaling(64 * k, 15)?;
+        println!(
+            "  the same step on {} samples (the minibatches of {k} seeds as one batch): \
+             {large:.2} ms against {small:.2} ms for 64, {:.2}x the time for {k}x the samples \
+             (the most batching {k} seeds could save: {:.0} % of their gradient time)",
+            64 * k,
+            large / small,
+            (1.0 - large / (k as f64 * small)) * 100.0
+        );
+    }
     if methods
         .iter()
         .any(|m| TrainConfig::for_method(*m).uses_adversary())

@@ -1260,11 +1260,18 @@ impl Trainer {
     }
 }
 
-/// Times one PPO minibatch step's loss and gradient (64 samples, Table 2's 2×256 networks with
-/// a cost head, lane keeping's sizes) through the Rust path on one thread, through the Rust
-/// path split over two ([`crate::learner_threads`]) and through libtorch's autograd: the best
-/// of `rounds` × 20 steps each way, milliseconds per step, in that order.
-pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), LearnError> {
+/// The fixture of the gradient-step timings: a fresh `radar` trainer on lane keeping (Table
+/// 2's 2×256 networks with a cost head), a fixed table of `b` plausible sample rows (the
+/// values matter only for the clip branches), the loss constants and the parameters.
+struct StepFixture {
+    t: Trainer,
+    rows: Vec<f32>,
+    b: usize,
+    k: LossConsts,
+    p: Vec<f32>,
+}
+
+fn step_fixture(b: usize) -> Result<StepFixture, LearnError> {
     crate::torch_single_thread();
     let cfg = TrainConfig::for_method(Method::Radar);
     let t = Trainer::new(
@@ -1272,54 +1279,102 @@ pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), Lear
         EnvParams::defaults(radar_envs::EnvKind::LaneKeeping),
         1,
     )?;
-    let Some(f) = t.fast.as_ref() else {
+    if t.fast.is_none() {
         return Err(LearnError::Input(
             "internal bug: radar has no Rust gradient path".into(),
         ));
-    };
+    }
     let (od, ad) = (t.spec.obs_dim, t.spec.act_dim);
     let width = od + ad + 4;
-    let b = 256usize;
-    // A fixed table of plausible samples: the values matter only for the clip branches.
     let rows: Vec<f32> = (0..b * width)
         .map(|i| {
             ((i * 37 % 101) as f32 / 101.0 - 0.5) * if i % width == od + ad { 0.1 } else { 2.0 }
         })
         .collect();
-    let index: Vec<i64> = (0..64).map(|i| (i * 3 % b) as i64).collect();
     let k = LossConsts {
         clip: t.cfg.clip_range as f32,
         vf_coef: t.cfg.vf_coef as f32,
         ent_coef: t.cfg.ent_coef as f32,
     };
-    let mut ws = mlp_grad::Workspace::default();
-    let mut grad = vec![0f32; f.layout.total];
     let p = t.adam.params()?.to_vec();
-    let table = to_tensor(&rows, &[b as i64, width as i64])?;
+    Ok(StepFixture { t, rows, b, k, p })
+}
+
+impl StepFixture {
+    /// `n` sample indices into the table.
+    fn index(&self, n: usize) -> Vec<i64> {
+        (0..n).map(|i| (i * 3 % self.b) as i64).collect()
+    }
+
+    /// Milliseconds per Rust step over 20 steps on the samples `index`.
+    fn rust_ms(&self, ws: &mut mlp_grad::Workspace, grad: &mut [f32], index: &[i64]) -> f64 {
+        let layout = &self
+            .t
+            .fast
+            .as_ref()
+            .expect("checked in step_fixture")
+            .layout;
+        let clock = Instant::now();
+        for _ in 0..20 {
+            let mb = mlp_grad::Minibatch {
+                rows: &self.rows,
+                index,
+            };
+            ws.loss_and_grad(&self.p, layout, mb, self.k, grad);
+        }
+        clock.elapsed().as_secs_f64() * 50.0
+    }
+}
+
+/// Times one PPO minibatch step's loss and gradient (64 samples, Table 2's 2×256 networks with
+/// a cost head, lane keeping's sizes) through the Rust path on one thread, through the Rust
+/// path split over two ([`crate::learner_threads`]) and through libtorch's autograd: the best
+/// of `rounds` × 20 steps each way, milliseconds per step, in that order.
+pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), LearnError> {
+    let fx = step_fixture(256)?;
+    let t = &fx.t;
+    let (od, ad) = (t.spec.obs_dim, t.spec.act_dim);
+    let width = od + ad + 4;
+    let index = fx.index(64);
+    let mut ws = mlp_grad::Workspace::default();
+    let total = t.fast.as_ref().map_or(0, |f| f.layout.total);
+    let mut grad = vec![0f32; total];
+    let table = to_tensor(&fx.rows, &[fx.b as i64, width as i64])?;
     let vars: Vec<Tensor> = t.ac.var_store().variables().into_values().collect();
     let (mut rust, mut split, mut torch) = (f64::MAX, f64::MAX, f64::MAX);
     for _ in 0..rounds.max(1) {
         for (on, best) in [(false, &mut rust), (true, &mut split)] {
             ws.split = on;
-            let clock = Instant::now();
-            for _ in 0..20 {
-                let mb = mlp_grad::Minibatch {
-                    rows: &rows,
-                    index: &index,
-                };
-                ws.loss_and_grad(&p, &f.layout, mb, k, &mut grad);
-            }
-            *best = best.min(clock.elapsed().as_secs_f64() * 50.0);
+            *best = best.min(fx.rust_ms(&mut ws, &mut grad, &index));
         }
         let clock = Instant::now();
         for _ in 0..20 {
             let batch = table.f_index_select(0, &Tensor::from_slice(&index))?;
-            let l = torch_loss(&t.ac, &batch, (od as i64, ad as i64), k)?;
+            let l = torch_loss(&t.ac, &batch, (od as i64, ad as i64), fx.k)?;
             Tensor::f_run_backward(&[&l.total], &vars, false, false)?;
         }
         torch = torch.min(clock.elapsed().as_secs_f64() * 50.0);
     }
     Ok((rust, split, torch))
+}
+
+/// Milliseconds per Rust PPO gradient step (one thread, the networks of
+/// [`gradient_step_milliseconds`]) on a minibatch of `samples` rows and on one of 64, best of
+/// `rounds` × 20 steps each, taken in turn: the measure of what training several seeds as one
+/// batch of networks could save (a minibatch of K × 64 rows through one set of weights is the
+/// most K seeds' steps could share).
+pub fn gradient_step_scaling(samples: usize, rounds: usize) -> Result<(f64, f64), LearnError> {
+    let fx = step_fixture(1024)?;
+    let mut ws = mlp_grad::Workspace::default();
+    let total = fx.t.fast.as_ref().map_or(0, |f| f.layout.total);
+    let mut grad = vec![0f32; total];
+    let (small, large) = (fx.index(64), fx.index(samples.max(1)));
+    let (mut t64, mut tn) = (f64::MAX, f64::MAX);
+    for _ in 0..rounds.max(1) {
+        t64 = t64.min(fx.rust_ms(&mut ws, &mut grad, &small));
+        tn = tn.min(fx.rust_ms(&mut ws, &mut grad, &large));
+    }
+    Ok((tn, t64))
 }
 
 /// sa_ppo's regulariser ε at `steps` (None for every other method).
