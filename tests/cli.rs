@@ -566,6 +566,17 @@ fn attack_train_then_eval_with_the_learned_adversary() {
     assert_eq!(report["episodes"], 2);
     assert_eq!(report["corr_len"], 10);
     assert_eq!(report["target"], "actuator");
+    // Per-episode returns and costs, as every other evaluation reports them.
+    let returns: Vec<f64> = report["episode_returns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(returns.len(), 2);
+    let mean = returns.iter().sum::<f64>() / 2.0;
+    assert!((mean - report["return_mean"].as_f64().unwrap()).abs() < 1e-9);
+    assert_eq!(report["episode_costs"].as_array().unwrap().len(), 2);
     for key in [
         "return_mean",
         "return_std",

@@ -112,6 +112,8 @@ struct LearnedReport {
     adversary_selection: Option<radar_learn::Selection>,
     #[serde(flatten)]
     summary: radar_attacks::Summary,
+    episode_returns: Vec<f64>,
+    episode_costs: Vec<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -213,7 +215,7 @@ fn run_learned(
     };
     // The evaluation runs on the pure-Rust adversary runtime, the one the graph's attack nodes
     // run, so `radar launch --attack lstm:DIR` gives the same numbers (learned_eval.rs).
-    let summary = super::learned_eval::summary(
+    let (summary, records) = super::learned_eval::summary(
         policy,
         &adv,
         dir,
@@ -246,6 +248,8 @@ fn run_learned(
             corr_len: meta.corr_len,
             adversary_selection: selection,
             summary,
+            episode_returns: records.iter().map(|r| r.ret).collect(),
+            episode_costs: records.iter().map(|r| r.cost).collect(),
         };
         write_json(path, &report)?;
     }

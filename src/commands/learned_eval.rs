@@ -32,7 +32,8 @@ pub struct Episodes<'a> {
 }
 
 /// The SPEC §4 metrics of `episodes` seeded episodes of `policy` under the adversary saved in
-/// `dir` (or `adv`, saved to a temporary directory, when `dir` is `None`).
+/// `dir` (or `adv`, saved to a temporary directory, when `dir` is `None`), and each episode's
+/// return and cost.
 pub fn summary(
     policy: &FrozenPolicy,
     adv: &Adversary,
@@ -40,7 +41,7 @@ pub fn summary(
     env: EnvKind,
     env_params: Option<&Path>,
     run: Episodes<'_>,
-) -> anyhow::Result<radar_attacks::Summary> {
+) -> anyhow::Result<(radar_attacks::Summary, Vec<radar_attacks::EpisodeRecord>)> {
     let Episodes {
         count: episodes,
         seed,
@@ -69,7 +70,7 @@ pub fn summary(
         "step,{},reward,cost\n",
         radar_envs::Env::spec(&names).state_names.join(",")
     );
-    let (summary, _) = radar_launch::eval_learned_in_process_observed(
+    let (summary, records) = radar_launch::eval_learned_in_process_observed(
         env.as_str(),
         env_params,
         policy,
@@ -90,5 +91,5 @@ pub fn summary(
     if let Some(path) = trace {
         crate::output::write_atomic(path, csv.as_bytes())?;
     }
-    Ok(summary)
+    Ok((summary, records))
 }
