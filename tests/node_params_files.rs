@@ -2,7 +2,7 @@
 //! block that its binary accepts, and the committed `params/` files (benchmark, attacks) are
 //! accepted by the nodes they are for. A file a node accepts gets past parameter parsing
 //! (a parameter error is exit 2 within a fraction of a second); the trainer's block trains a
-//! tiny run to the end. Loopback DDS, domain 83.
+//! tiny run to the end. Loopback DDS, on its own domain.
 
 #![allow(
     clippy::unwrap_used,

@@ -1,7 +1,7 @@
 //! The watchdog's fallback in every output mode, and its ERROR on `/diagnostics`: three
-//! `radar-policy` binaries in real time with no input, one per adapter (loopback domain 225);
-//! bad adapter parameters are refused with exit 2 and a message naming the parameter and
-//! value (domain 226).
+//! `radar-policy` binaries in real time with no input, one per adapter (loopback, a domain of
+//! `radar_test_support::domains`); bad adapter parameters are refused with exit 2 and a
+//! message naming the parameter and value (a domain of its own).
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! The output adapters, driving the `radar-policy` binary over loopback DDS (domains 221–223):
+//! The output adapters, driving the `radar-policy` binary over loopback DDS (a domain each):
 //! each output mode carries the policy's action for a known linear policy, and the fallback on
 //! a NaN input; `/diagnostics` reports the refused input (WARN, with counts).
 

@@ -1,6 +1,7 @@
-//! `io:=float64_multi_array` drop-in use, driving the `radar-policy` binary over loopback
-//! (domains 229 and 228). Binaries, not nodes in this process: a node run in process stops on
-//! the process-wide shutdown request, which would end the other test's node too.
+//! `io:=float64_multi_array` drop-in use, driving the `radar-policy` binary over loopback (two
+//! domains of `radar_test_support::domains`). Binaries, not nodes in this process: a node run
+//! in process stops on the process-wide shutdown request, which would end the other test's
+//! node too.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! The policy node in process on loopback (domain 230): the real-time watchdog's fallback.
+//! The policy node in process on loopback (its own domain): the real-time watchdog's fallback.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! `/diagnostics` from the `radar-safety-monitor` binary over loopback DDS (domain 224): a
+//! `/diagnostics` from the `radar-safety-monitor` binary over loopback DDS (its own domain): a
 //! state over the budget is an ERROR `safety` status, states that never arrived a WARN
 //! `states` status with the count, and a sim silent mid-episode a STALE `liveness` status
 //! naming it. Every wait bounded.

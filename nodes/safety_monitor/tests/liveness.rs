@@ -1,6 +1,7 @@
 //! The safety monitor watches every stage, not only the sim: a policy that stops answering
 //! the sim's observations is named in a FAULT on `/radar/safety/status` within the stale
-//! timeout. The `radar-safety-monitor` binary over loopback DDS (domain 94); every wait bounded.
+//! timeout. The `radar-safety-monitor` binary over loopback DDS (its own domain); every wait
+//! bounded.
 
 use std::process::Stdio;
 use std::time::{Duration, Instant};

@@ -1,7 +1,7 @@
 //! The real-time sim fails safe when its controller dies: after `command_timeout_s` without an
 //! attacked command it holds the fallback (the centre of the action range) instead of the last
 //! command; and with `publish_clock:=false` it leaves `/clock` to another clock. The
-//! `radar-sim` binary over loopback DDS (domain 93); every wait bounded.
+//! `radar-sim` binary over loopback DDS (its own domain); every wait bounded.
 
 use std::process::Stdio;
 use std::time::{Duration, Instant};

@@ -1,4 +1,4 @@
-//! The `radar-trainer` node over loopback DDS (domain 81): it publishes one
+//! The `radar-trainer` node over loopback DDS (its own domain): it publishes one
 //! `radar_msgs/TrainingStats` per update on `/radar/training/stats` with the numbers of its own
 //! `training.csv`, and its run directory is byte for byte what the library (`radar train`'s
 //! front) writes for the same options. Every wait is bounded.
