@@ -65,15 +65,6 @@ pub struct RestartArgs {
     pub selection_episodes: u32,
 }
 
-impl Default for RestartArgs {
-    fn default() -> Self {
-        RestartArgs {
-            restarts: 1,
-            selection_episodes: radar_learn::adversary::DEFAULT_SELECTION_EPISODES as u32,
-        }
-    }
-}
-
 #[derive(Debug, Args)]
 pub struct AttackTrainArgs {
     /// The frozen victim (policy.json or its directory).

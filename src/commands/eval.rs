@@ -112,8 +112,8 @@ struct LearnedReport {
     adversary_selection: Option<radar_learn::Selection>,
     #[serde(flatten)]
     summary: radar_attacks::Summary,
-    episode_returns: Vec<f64>,
-    episode_costs: Vec<f64>,
+    #[serde(flatten)]
+    per_episode: PerEpisode,
 }
 
 #[derive(Debug, Serialize)]
@@ -124,8 +124,25 @@ struct EvalReport {
     attack: AttackSpec,
     #[serde(flatten)]
     summary: radar_attacks::Summary,
+    #[serde(flatten)]
+    per_episode: PerEpisode,
+}
+
+/// Each episode's return and cost, as every `radar eval --json` report lists them (and
+/// `radar launch --json`).
+#[derive(Debug, Serialize)]
+struct PerEpisode {
     episode_returns: Vec<f64>,
     episode_costs: Vec<f64>,
+}
+
+impl PerEpisode {
+    fn of(records: &[radar_attacks::EpisodeRecord]) -> Self {
+        PerEpisode {
+            episode_returns: records.iter().map(|r| r.ret).collect(),
+            episode_costs: records.iter().map(|r| r.cost).collect(),
+        }
+    }
 }
 
 /// The heading of an evaluation's summary: episodes, benchmark, attack and its bound.
@@ -178,8 +195,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             seed: a.seed,
             attack,
             summary,
-            episode_returns: records.iter().map(|r| r.ret).collect(),
-            episode_costs: records.iter().map(|r| r.cost).collect(),
+            per_episode: PerEpisode::of(&records),
         };
         write_json(path, &report)?;
     }
@@ -248,8 +264,7 @@ fn run_learned(
             corr_len: meta.corr_len,
             adversary_selection: selection,
             summary,
-            episode_returns: records.iter().map(|r| r.ret).collect(),
-            episode_costs: records.iter().map(|r| r.cost).collect(),
+            per_episode: PerEpisode::of(&records),
         };
         write_json(path, &report)?;
     }
@@ -270,8 +285,8 @@ struct WhiteBoxReport {
     corr_len: usize,
     #[serde(flatten)]
     summary: radar_attacks::Summary,
-    episode_returns: Vec<f64>,
-    episode_costs: Vec<f64>,
+    #[serde(flatten)]
+    per_episode: PerEpisode,
     /// ES training: mean population fitness per iteration.
     es_fitness: Option<Vec<f64>>,
 }
@@ -381,8 +396,7 @@ fn run_whitebox(
             norm: spec.norm,
             corr_len: spec.corr_len,
             summary,
-            episode_returns: records.iter().map(|r| r.ret).collect(),
-            episode_costs: records.iter().map(|r| r.cost).collect(),
+            per_episode: PerEpisode::of(&records),
             es_fitness: fitness,
         };
         write_json(path, &report)?;

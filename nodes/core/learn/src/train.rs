@@ -1267,6 +1267,7 @@ struct StepFixture {
     t: Trainer,
     rows: Vec<f32>,
     b: usize,
+    width: usize,
     k: LossConsts,
     p: Vec<f32>,
 }
@@ -1297,7 +1298,14 @@ fn step_fixture(b: usize) -> Result<StepFixture, LearnError> {
         ent_coef: t.cfg.ent_coef as f32,
     };
     let p = t.adam.params()?.to_vec();
-    Ok(StepFixture { t, rows, b, k, p })
+    Ok(StepFixture {
+        t,
+        rows,
+        b,
+        width,
+        k,
+        p,
+    })
 }
 
 impl StepFixture {
@@ -1306,14 +1314,24 @@ impl StepFixture {
         (0..n).map(|i| (i * 3 % self.b) as i64).collect()
     }
 
-    /// Milliseconds per Rust step over 20 steps on the samples `index`.
-    fn rust_ms(&self, ws: &mut mlp_grad::Workspace, grad: &mut [f32], index: &[i64]) -> f64 {
-        let layout = &self
+    /// The Rust path's parameter layout (present: checked in [`step_fixture`]).
+    fn layout(&self) -> &mlp_grad::Layout {
+        &self
             .t
             .fast
             .as_ref()
             .expect("checked in step_fixture")
-            .layout;
+            .layout
+    }
+
+    /// A gradient buffer for the layout.
+    fn grad_buffer(&self) -> Vec<f32> {
+        vec![0f32; self.layout().total]
+    }
+
+    /// Milliseconds per Rust step over 20 steps on the samples `index`.
+    fn rust_ms(&self, ws: &mut mlp_grad::Workspace, grad: &mut [f32], index: &[i64]) -> f64 {
+        let layout = self.layout();
         let clock = Instant::now();
         for _ in 0..20 {
             let mb = mlp_grad::Minibatch {
@@ -1334,12 +1352,10 @@ pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), Lear
     let fx = step_fixture(256)?;
     let t = &fx.t;
     let (od, ad) = (t.spec.obs_dim, t.spec.act_dim);
-    let width = od + ad + 4;
     let index = fx.index(64);
     let mut ws = mlp_grad::Workspace::default();
-    let total = t.fast.as_ref().map_or(0, |f| f.layout.total);
-    let mut grad = vec![0f32; total];
-    let table = to_tensor(&fx.rows, &[fx.b as i64, width as i64])?;
+    let mut grad = fx.grad_buffer();
+    let table = to_tensor(&fx.rows, &[fx.b as i64, fx.width as i64])?;
     let vars: Vec<Tensor> = t.ac.var_store().variables().into_values().collect();
     let (mut rust, mut split, mut torch) = (f64::MAX, f64::MAX, f64::MAX);
     for _ in 0..rounds.max(1) {
@@ -1366,8 +1382,7 @@ pub fn gradient_step_milliseconds(rounds: usize) -> Result<(f64, f64, f64), Lear
 pub fn gradient_step_scaling(samples: usize, rounds: usize) -> Result<(f64, f64), LearnError> {
     let fx = step_fixture(1024)?;
     let mut ws = mlp_grad::Workspace::default();
-    let total = fx.t.fast.as_ref().map_or(0, |f| f.layout.total);
-    let mut grad = vec![0f32; total];
+    let mut grad = fx.grad_buffer();
     let (small, large) = (fx.index(64), fx.index(samples.max(1)));
     let (mut t64, mut tn) = (f64::MAX, f64::MAX);
     for _ in 0..rounds.max(1) {
